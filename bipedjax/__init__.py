@@ -1,0 +1,18 @@
+"""bipedjax: massively parallel DDPG for the paper's MuJoCo biped, on MJX.
+
+`bipedjax.BipedEnv` is the batched MJX env (brax `Env`), `bipedjax.config` holds the config
+dataclasses.
+"""
+
+import contextlib as _contextlib
+import io as _io
+
+# mujoco.mjx prints a line to stdout when its optional warp backend is absent (always, on a CPU
+# machine); import it once here, quietly, before brax or our modules import it.
+with _contextlib.redirect_stdout(_io.StringIO()):
+    from mujoco import mjx as _mjx  # noqa: F401
+
+from bipedjax import config
+from bipedjax.env import BipedEnv, State
+
+__all__ = ["BipedEnv", "State", "config"]

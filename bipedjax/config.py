@@ -1,0 +1,300 @@
+"""Configuration: frozen dataclasses with a docstring per field, validated once at start-up.
+
+Every knob of the environment, reward, parameter noise, agent and training loop lives here, so
+that `train.py --help` (tyro) documents all of them and a checkpoint can store the whole run's
+config as JSON. `Config.validate()` refuses bad values with a `ConfigError` naming the field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Dict, Literal, Tuple
+
+DEFAULT_MODEL_PATH = str(Path(__file__).resolve().parent.parent / "models" / "biped.xml")
+
+REWARD_NAMES = ("r1", "r2", "r3")
+
+
+class ConfigError(ValueError):
+    """A configuration value is out of range, of the wrong kind, or unknown."""
+
+
+def _check(cond: bool, message: str) -> None:
+    if not cond:
+        raise ConfigError(message)
+
+
+def _finite(name: str, value: float) -> None:
+    _check(isinstance(value, (int, float)) and math.isfinite(value), f"{name} must be a finite number, got {value!r}")
+
+
+def _positive(name: str, value: float) -> None:
+    _finite(name, value)
+    _check(value > 0, f"{name} must be > 0, got {value!r}")
+
+
+def _nonnegative(name: str, value: float) -> None:
+    _finite(name, value)
+    _check(value >= 0, f"{name} must be >= 0, got {value!r}")
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """The robot, its physics and the episode."""
+
+    model_path: str = DEFAULT_MODEL_PATH
+    """MJCF file of the biped (6 motors in the action order right ankle, knee, hip, left ankle,
+    knee, hip)."""
+    physics_dt: float = 0.005
+    """Physics time step in seconds (overrides the XML's). 5 ms is stable with implicitfast."""
+    control_dt: float = 0.025
+    """Control period Ts in seconds (the paper's and MathWorks' sample time); it must be a whole
+    multiple of physics_dt: substeps = control_dt / physics_dt."""
+    episode_seconds: float = 20.0
+    """Episode length Tf in seconds (the paper: 20 s, i.e. 800 agent steps at Ts = 25 ms); reaching
+    it is a time-limit truncation, not a termination."""
+    solver_iterations: int = 2
+    """Constraint solver (Newton) iterations per physics step. Few iterations are MJX's biggest
+    speed lever on a CPU; 2 keeps MJX within the tolerance of MuJoCo C that tests/test_fidelity.py
+    checks and keeps standing and walking contacts stable."""
+    solver_ls_iterations: int = 4
+    """Line-search iterations per solver iteration."""
+    init_hip_height: float = 0.18
+    """Hip height at reset in metres (the example's 18 cm). The knees bend so that the feet rest flat
+    on the floor; with dimension noise the torso height follows the sampled leg lengths."""
+    init_joint_noise: float = 0.0
+    """Half-width in radians of a uniform perturbation of the initial joint angles (0: the
+    example's fixed initial pose)."""
+    fall_height: float = 0.1
+    """Terminate when the torso centre falls below this height in metres (the example's 0.1 m; the
+    torso centre starts at 0.22 m)."""
+    max_lateral: float = 1.0
+    """Terminate when |y| of the torso exceeds this, in metres (the example: 1 m)."""
+    max_roll: float = 0.7854
+    """Terminate when |roll| exceeds this, in radians (the example: pi/4)."""
+    max_pitch: float = 0.7854
+    """Terminate when |pitch| exceeds this, in radians (the example: pi/4)."""
+    max_yaw: float = 0.7854
+    """Terminate when |yaw| exceeds this, in radians (the example: pi/4)."""
+    max_qvel: float = 100.0
+    """Blow-up bound: an env whose |qvel| exceeds this (m/s or rad/s), or whose physics goes
+    non-finite, is terminated, reset and counted in env/nonfinite_resets."""
+
+    @property
+    def substeps(self) -> int:
+        return int(round(self.control_dt / self.physics_dt))
+
+    @property
+    def episode_steps(self) -> int:
+        return int(round(self.episode_seconds / self.control_dt))
+
+    def validate(self) -> None:
+        _check(Path(self.model_path).is_file(), f"env.model_path: no model file at {self.model_path}")
+        for name in ("physics_dt", "control_dt", "episode_seconds", "init_hip_height", "fall_height",
+                     "max_lateral", "max_roll", "max_pitch", "max_yaw", "max_qvel"):
+            _positive(f"env.{name}", getattr(self, name))
+        _nonnegative("env.init_joint_noise", self.init_joint_noise)
+        ratio = self.control_dt / self.physics_dt
+        _check(abs(ratio - round(ratio)) < 1e-6 and round(ratio) >= 1,
+               f"env.control_dt ({self.control_dt}) must be a whole multiple of env.physics_dt ({self.physics_dt})")
+        _check(self.episode_steps >= 1, "env.episode_seconds must be at least one control period")
+        _check(isinstance(self.solver_iterations, int) and self.solver_iterations >= 1,
+               f"env.solver_iterations must be an integer >= 1, got {self.solver_iterations!r}")
+        _check(isinstance(self.solver_ls_iterations, int) and self.solver_ls_iterations >= 1,
+               f"env.solver_ls_iterations must be an integer >= 1, got {self.solver_ls_iterations!r}")
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """The reward: the paper's r1 (Eq. 10), r2 (Eq. 11) or r3 (Eq. 12), with every coefficient.
+
+    Each reward is a table of scales over the named terms of `bipedjax/rewards.py`; the sign of
+    each scale is the sign printed in the paper (penalties are negative scales of positive terms).
+    The paper gives r1's numbers; k1..k9 and b1..b9 are not given, the defaults below are ours.
+    """
+
+    name: Literal["r1", "r2", "r3"] = "r3"
+    """Which reward: r1 (Heess et al., Eq. 10), r2 (Eq. 11) or r3 (the paper's proposal, Eq. 12)."""
+
+    # r1 = v_x - 3 y^2 - 50 zhat^2 + 25 Ts/Tf - 0.02 sum(u_{t-1}^2), as printed.
+    r1_forward_velocity: float = 1.0
+    """r1: weight of v_x."""
+    r1_lateral_position: float = 3.0
+    """r1: weight of the y^2 penalty."""
+    r1_height: float = 50.0
+    """r1: weight of the zhat^2 penalty (zhat = z / z0 - 1, the normalized torso height)."""
+    r1_alive: float = 25.0
+    """r1: weight of the alive bonus Ts/Tf."""
+    r1_prev_action: float = 0.02
+    """r1: weight of the sum of squared previous actions."""
+
+    # r2 = k1 v_x - k2 v_y - k3 v_z - k4 x^2 - k5 y^2 - k6 zhat^2 + k7 Ts/Tf - k8 sum(u_{t-1}^2)
+    #      - k9 |(z - h) / h|. Our defaults keep r1's weights where r2 repeats its terms and make the
+    # new, printed-linear v_y, v_z and the x^2 terms small: as printed they are sign-asymmetric
+    # (v_y > 0 is penalized, v_y < 0 rewarded) and x^2 penalizes progress, so large weights would
+    # teach drifting or standing still.
+    k1: float = 1.0
+    """r2: weight of v_x."""
+    k2: float = 0.05
+    """r2: weight of v_y (linear, as printed)."""
+    k3: float = 0.05
+    """r2: weight of v_z (linear, as printed)."""
+    k4: float = 0.001
+    """r2: weight of the x^2 penalty (as printed: it grows with the distance walked)."""
+    k5: float = 3.0
+    """r2: weight of the y^2 penalty."""
+    k6: float = 50.0
+    """r2: weight of the zhat^2 penalty."""
+    k7: float = 25.0
+    """r2: weight of the alive bonus Ts/Tf."""
+    k8: float = 0.02
+    """r2: weight of the sum of squared previous actions."""
+    k9: float = 1.0
+    """r2: weight of the height error |(z - h) / h|, h the initial torso height."""
+
+    # r3 = b1 v_x - b2 ydot^2 - b3 zdot^2 - b4 (b5 theta^2 + b6 phi^2 + b7 psi^2) - b8 |zddot|
+    #      - b9 sum(u^2). Defaults: v_x dominates at walking speed (0.2 m/s -> +0.2 a step), the
+    # penalties are each a few hundredths at a good gait and grow fast when the torso tips or bounces.
+    b1: float = 1.0
+    """r3: weight of v_x."""
+    b2: float = 1.0
+    """r3: weight of the lateral velocity penalty ydot^2."""
+    b3: float = 1.0
+    """r3: weight of the vertical velocity penalty zdot^2."""
+    b4: float = 1.0
+    """r3: overall weight of the orientation penalty."""
+    b5: float = 1.0
+    """r3: weight of pitch^2 (theta) inside the orientation penalty."""
+    b6: float = 1.0
+    """r3: weight of roll^2 (phi) inside the orientation penalty."""
+    b7: float = 1.0
+    """r3: weight of yaw^2 (psi) inside the orientation penalty."""
+    b8: float = 0.01
+    """r3: weight of |zddot|, the torso's vertical acceleration in m/s^2 (finite difference over Ts)."""
+    b9: float = 0.02
+    """r3: weight of the sum of squared current actions (normalized torques u/3 N m)."""
+
+    extra_scales: Dict[str, float] = field(default_factory=dict)
+    """Overrides or additions, term name -> scale, on top of the chosen reward's table (e.g.
+    {"alive": 0.5} adds an alive bonus to r3). Scale 0 turns a term off; it stays logged."""
+
+    def validate(self) -> None:
+        _check(self.name in REWARD_NAMES, f"reward.name: unknown reward {self.name!r}; choose one of {', '.join(REWARD_NAMES)}")
+        for f in dataclasses.fields(self):
+            if f.name not in ("name", "extra_scales"):
+                _finite(f"reward.{f.name}", getattr(self, f.name))
+        from bipedjax.rewards import TERM_NAMES  # the term list lives with the term functions
+
+        for term, scale in self.extra_scales.items():
+            _check(term in TERM_NAMES, f"reward.extra_scales: unknown reward term {term!r}; known terms: {', '.join(TERM_NAMES)}")
+            _finite(f"reward.extra_scales[{term!r}]", scale)
+
+
+@dataclass(frozen=True)
+class RandomizeConfig:
+    """Parameter-space noise: each env draws its own physics at every reset.
+
+    A perturbed parameter is nominal * clip(1 + N(0, std), min_scale, max_scale).
+    """
+
+    enabled: bool = True
+    """Master switch for all parameter-space noise (the paper: on)."""
+    contact_stiffness: bool = True
+    """Perturb the foot-floor contact stiffness (solref[0] in MuJoCo's direct form)."""
+    contact_stiffness_std: float = 0.1
+    """Relative std of the contact stiffness noise (the paper: 0.1)."""
+    contact_damping: bool = True
+    """Perturb the foot-floor contact damping (solref[1] in the direct form)."""
+    contact_damping_std: float = 0.1
+    """Relative std of the contact damping noise (the paper: 0.1)."""
+    friction: bool = True
+    """Perturb the foot-floor sliding friction."""
+    friction_std: float = 0.1
+    """Relative std of the friction noise (the paper: 0.1)."""
+    leg_length: bool = False
+    """Perturb the upper- and lower-leg lengths (their masses and inertias follow)."""
+    leg_length_std: float = 0.1
+    """Relative std of the leg-length noise."""
+    foot_size: bool = False
+    """Perturb the foot box's size (its mass and inertia follow)."""
+    foot_size_std: float = 0.1
+    """Relative std of the foot-size noise."""
+    torso_size: bool = False
+    """Perturb the torso box's size (its mass and inertia and the hip spacing follow)."""
+    torso_size_std: float = 0.1
+    """Relative std of the torso-size noise."""
+    mass: bool = False
+    """Perturb every link's mass (and inertia) on top of the size noise."""
+    mass_std: float = 0.1
+    """Relative std of the mass noise."""
+    min_scale: float = 0.5
+    """Lower clip of every multiplicative factor, so parameters stay physical (positive)."""
+    max_scale: float = 1.5
+    """Upper clip of every multiplicative factor."""
+
+    def validate(self) -> None:
+        for kind in ("contact_stiffness", "contact_damping", "friction", "leg_length", "foot_size",
+                     "torso_size", "mass"):
+            _nonnegative(f"randomize.{kind}_std", getattr(self, f"{kind}_std"))
+        _positive("randomize.min_scale", self.min_scale)
+        _finite("randomize.max_scale", self.max_scale)
+        _check(self.min_scale <= 1.0 <= self.max_scale,
+               f"randomize: need min_scale <= 1 <= max_scale, got {self.min_scale}, {self.max_scale}")
+
+
+@dataclass(frozen=True)
+class Config:
+    """The whole run."""
+
+    env: EnvConfig = field(default_factory=EnvConfig)
+    """The robot, its physics and the episode."""
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    """The reward (r1, r2, r3) and its coefficients."""
+    randomize: RandomizeConfig = field(default_factory=RandomizeConfig)
+    """Parameter-space noise on the physics."""
+
+    def validate(self) -> "Config":
+        for f in dataclasses.fields(self):
+            part = getattr(self, f.name)
+            if hasattr(part, "validate"):
+                part.validate()
+        return self
+
+
+def to_dict(config: Any) -> Dict[str, Any]:
+    """The config as plain JSON-able data (for checkpoints and logs)."""
+    return dataclasses.asdict(config)
+
+
+def _from_dict(cls, data: Dict[str, Any]):
+    kwargs = {}
+    names = {f.name: f for f in dataclasses.fields(cls)}
+    for key, value in data.items():
+        _check(key in names, f"{cls.__name__}: unknown field {key!r}")
+        sub = names[key].default_factory if names[key].default_factory is not dataclasses.MISSING else None
+        if dataclasses.is_dataclass(sub):
+            value = _from_dict(sub, value)
+        elif isinstance(value, list):
+            value = tuple(value)
+        kwargs[key] = value
+    return cls(**kwargs)
+
+
+def from_dict(data: Dict[str, Any], cls=Config):
+    """Rebuild a config from `to_dict` output; unknown keys are refused."""
+    return _from_dict(cls, data)
+
+
+def replace_path(config: Any, path: str, value: Any) -> Any:
+    """`replace_path(cfg, "randomize.friction_std", 0.2)`: a copy with one nested field changed."""
+    head, _, rest = path.partition(".")
+    names = {f.name for f in dataclasses.fields(config)}
+    _check(head in names, f"unknown config key {path!r} (no field {head!r} in {type(config).__name__})")
+    if rest:
+        return dataclasses.replace(config, **{head: replace_path(getattr(config, head), rest, value)})
+    return dataclasses.replace(config, **{head: value})
+
+

@@ -1,0 +1,205 @@
+"""Parameter-space noise: per-env physics drawn at every reset, applied inside the vmapped step.
+
+Unlike brax's `DomainRandomizationVmapWrapper`, which draws one batched model at wrap time and
+keeps it for the whole run, each env here carries its own `PhysicsParams` in its state; a reset
+draws new ones, and `apply_params` writes them into the MJX model fields inside the per-env step.
+Under `jax.vmap` the replaced fields become batched, so thousands of envs step with thousands of
+different models in one XLA program, and nothing is re-drawn or re-batched on the host.
+
+Every parameter is a dimensionless factor on its nominal value: nominal * clip(1 + N(0, std),
+min_scale, max_scale), factor 1 when its kind is switched off.
+
+Contact: the foot-floor pairs use MuJoCo's direct solref form (-stiffness, -damping), so the
+stiffness and damping factors multiply solref[0] and solref[1]; friction multiplies the two
+sliding coefficients. Dimensions: a length factor scales a link's geometry, its child's
+attachment point and its centre of mass; its mass follows its volume (a cylinder's with its
+length, a box's with the cube) and its inertia is recomputed for the cylinder and scaled by the
+fifth power for the boxes. The constraint regularizers (`*_invweight0`) keep their nominal values,
+as in MuJoCo Playground's randomizers: they only soften the constraints slightly differently.
+"""
+
+from __future__ import annotations
+
+from typing import Dict, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from flax import struct
+
+from bipedjax.config import RandomizeConfig
+
+KINDS = ("contact_stiffness", "contact_damping", "friction", "leg_length", "foot_size", "torso_size", "mass")
+
+
+@struct.dataclass
+class PhysicsParams:
+    """One env's physical parameters, as factors on the nominal model (all scalars)."""
+
+    contact_stiffness: jax.Array
+    contact_damping: jax.Array
+    friction: jax.Array
+    thigh_length: jax.Array
+    shank_length: jax.Array
+    foot_size: jax.Array
+    torso_size: jax.Array
+    mass: jax.Array
+
+    @classmethod
+    def nominal(cls) -> "PhysicsParams":
+        one = jnp.ones((), jnp.float32)
+        return cls(*([one] * 8))
+
+
+class Nominal(NamedTuple):
+    """The nominal model's values that the noise scales, and where they live (static numpy)."""
+
+    torso_body: int
+    thigh_bodies: np.ndarray  # (2,) right, left
+    shank_bodies: np.ndarray
+    foot_bodies: np.ndarray
+    torso_geom: int
+    thigh_geoms: np.ndarray
+    shank_geoms: np.ndarray
+    foot_geoms: np.ndarray
+    body_pos: np.ndarray  # (nbody, 3)
+    body_ipos: np.ndarray
+    body_mass: np.ndarray
+    body_inertia: np.ndarray
+    geom_pos: np.ndarray  # (ngeom, 3)
+    geom_size: np.ndarray
+    pair_solref: np.ndarray  # (npair, 2)
+    pair_friction: np.ndarray  # (npair, 5)
+
+
+def nominal_from_model(m: mujoco.MjModel) -> Nominal:
+    def body(name):
+        return mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)
+
+    def geom(name):
+        return mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)
+
+    sides = ("right", "left")
+    return Nominal(
+        torso_body=body("torso"),
+        thigh_bodies=np.array([body(f"{s}_thigh") for s in sides]),
+        shank_bodies=np.array([body(f"{s}_shank") for s in sides]),
+        foot_bodies=np.array([body(f"{s}_foot") for s in sides]),
+        torso_geom=geom("torso"),
+        thigh_geoms=np.array([geom(f"{s}_thigh") for s in sides]),
+        shank_geoms=np.array([geom(f"{s}_shank") for s in sides]),
+        foot_geoms=np.array([geom(f"{s}_foot") for s in sides]),
+        body_pos=m.body_pos.copy(),
+        body_ipos=m.body_ipos.copy(),
+        body_mass=m.body_mass.copy(),
+        body_inertia=m.body_inertia.copy(),
+        geom_pos=m.geom_pos.copy(),
+        geom_size=m.geom_size.copy(),
+        pair_solref=m.pair_solref.copy(),
+        pair_friction=m.pair_friction.copy(),
+    )
+
+
+def sample_params(key: jax.Array, cfg: RandomizeConfig) -> PhysicsParams:
+    """Draw one env's factors; kinds switched off (or all, when cfg.enabled is off) stay at 1."""
+    keys = jax.random.split(key, len(KINDS) + 1)
+
+    def factor(k, kind):
+        if not (cfg.enabled and getattr(cfg, kind)):
+            return jnp.ones((), jnp.float32)
+        std = getattr(cfg, f"{kind}_std")
+        return jnp.clip(1.0 + std * jax.random.normal(k, (), jnp.float32), cfg.min_scale, cfg.max_scale)
+
+    f = {kind: factor(k, kind) for k, kind in zip(keys, KINDS)}
+    # The upper and lower leg lengths draw independently (one pair per env, shared by both legs).
+    shank = factor(keys[-1], "leg_length")
+    return PhysicsParams(
+        contact_stiffness=f["contact_stiffness"],
+        contact_damping=f["contact_damping"],
+        friction=f["friction"],
+        thigh_length=f["leg_length"],
+        shank_length=shank,
+        foot_size=f["foot_size"],
+        torso_size=f["torso_size"],
+        mass=f["mass"],
+    )
+
+
+def apply_params(model, nominal: Nominal, p: PhysicsParams):
+    """The MJX model with this env's parameters written into its fields (call inside vmap)."""
+    return model.tree_replace(model_fields(nominal, p))
+
+
+def model_fields(nominal: Nominal, p: PhysicsParams) -> Dict[str, jax.Array]:
+    """The model fields, by MjModel name, that carry this env's parameters.
+
+    The MJX env writes them with `Model.tree_replace`; the C-engine env (`bipedjax.gym`) copies
+    them into its `MjModel`: one definition of the noise for both engines.
+    """
+    n = nominal
+    solref = jnp.asarray(n.pair_solref) * jnp.stack([p.contact_stiffness, p.contact_damping])
+    friction = jnp.asarray(n.pair_friction).at[:, :2].multiply(p.friction)
+
+    geom_size = jnp.asarray(n.geom_size)
+    geom_pos = jnp.asarray(n.geom_pos)
+    body_pos = jnp.asarray(n.body_pos)
+    body_ipos = jnp.asarray(n.body_ipos)
+    body_mass = jnp.asarray(n.body_mass)
+    body_inertia = jnp.asarray(n.body_inertia)
+
+    # Torso box: every dimension and the hip attachment points scale with torso_size.
+    s = p.torso_size
+    geom_size = geom_size.at[n.torso_geom].multiply(s)
+    body_pos = body_pos.at[n.thigh_bodies].multiply(s)
+    body_mass = body_mass.at[n.torso_body].multiply(s**3)
+    body_inertia = body_inertia.at[n.torso_body].multiply(s**5)
+
+    # Leg cylinders: length (half-length size[1]), centre, CoM and the child's joint move together.
+    for bodies, geoms, children, s in ((n.thigh_bodies, n.thigh_geoms, n.shank_bodies, p.thigh_length),
+                                       (n.shank_bodies, n.shank_geoms, n.foot_bodies, p.shank_length)):
+        geom_size = geom_size.at[geoms, 1].multiply(s)
+        geom_pos = geom_pos.at[geoms].multiply(s)
+        body_ipos = body_ipos.at[bodies].multiply(s)
+        body_pos = body_pos.at[children].multiply(s)
+        mass = body_mass[bodies] * s
+        radius, length = geom_size[geoms, 0], 2 * geom_size[geoms, 1]
+        transverse = mass * (3 * radius**2 + length**2) / 12
+        body_mass = body_mass.at[bodies].set(mass)
+        body_inertia = body_inertia.at[bodies].set(jnp.stack([transverse, transverse, mass * radius**2 / 2], -1))
+
+    # Foot box: all dimensions; it hangs below the ankle so its centre scales too.
+    s = p.foot_size
+    geom_size = geom_size.at[n.foot_geoms].multiply(s)
+    geom_pos = geom_pos.at[n.foot_geoms].multiply(s)
+    body_ipos = body_ipos.at[n.foot_bodies].multiply(s)
+    body_mass = body_mass.at[n.foot_bodies].multiply(s**3)
+    body_inertia = body_inertia.at[n.foot_bodies].multiply(s**5)
+
+    body_mass = body_mass * p.mass
+    body_inertia = body_inertia * p.mass
+    return {
+        "pair_solref": solref,
+        "pair_friction": friction,
+        "geom_size": geom_size,
+        "geom_pos": geom_pos,
+        "body_pos": body_pos,
+        "body_ipos": body_ipos,
+        "body_mass": body_mass,
+        "body_inertia": body_inertia,
+    }
+
+
+def initial_torso_height(nominal: Nominal, p: PhysicsParams, knee_angle_half) -> jax.Array:
+    """Torso-centre height that puts the flat feet's soles on the floor.
+
+    With hip = a, knee = -2a, ankle = a both leg links lean by a from vertical and the foot is
+    level, so the hips stand (thigh + shank) cos(a) above the ankles, which stand one foot
+    thickness above the floor.
+    """
+    n = nominal
+    thigh = -n.body_pos[n.shank_bodies[0], 2] * p.thigh_length
+    shank = -n.body_pos[n.foot_bodies[0], 2] * p.shank_length
+    foot = -(n.geom_pos[n.foot_geoms[0], 2] - n.geom_size[n.foot_geoms[0], 2]) * p.foot_size
+    hip_below_torso = -n.body_pos[n.thigh_bodies[0], 2] * p.torso_size
+    return foot + (thigh + shank) * jnp.cos(knee_angle_half) + hip_below_torso

@@ -1,0 +1,165 @@
+"""The paper's rewards as scale tables over small, named, unscaled reward terms.
+
+reward = sum(scale[term] * term(inputs)) over the chosen table. Every term is positive-definite
+or signed as printed in the paper, and every penalty enters its table with a negative scale, so
+each table reads like its equation:
+
+  r1 (Eq. 10) = v_x - 3 y^2 - 50 zhat^2 + 25 Ts/Tf - 0.02 sum(u_{t-1}^2)
+  r2 (Eq. 11) = k1 v_x - k2 v_y - k3 v_z - k4 x^2 - k5 y^2 - k6 zhat^2 + k7 Ts/Tf
+                - k8 sum(u_{t-1}^2) - k9 |(z - h)/h|
+  r3 (Eq. 12) = b1 v_x - b2 ydot^2 - b3 zdot^2 - b4 (b5 theta^2 + b6 phi^2 + b7 psi^2)
+                - b8 |zddot| - b9 sum(u^2)
+
+Here theta, phi, psi are pitch, roll and yaw; u are the normalized torques (actions in [-1, 1]);
+u_{t-1} is the action before the one just applied, as printed (it is in the observation);
+zhat = z/z0 - 1 and h = z0, the env's initial torso height. Each term is logged, unscaled,
+under `reward/<term>` whatever its scale, so a term switched off (scale 0) stays visible.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Dict, NamedTuple
+
+import jax.numpy as jnp
+
+from bipedjax.config import REWARD_NAMES, ConfigError, RewardConfig
+from bipedjax.task import euler_zyx
+
+
+class RewardInputs(NamedTuple):
+    """What a reward term may look at: the physics after the step and what led to it."""
+
+    qpos: jnp.ndarray  # (nq,) after the step
+    qvel: jnp.ndarray  # (nv,) after the step
+    prev_qvel: jnp.ndarray  # (nv,) before the step (for the vertical acceleration)
+    action: jnp.ndarray  # (6,) the action just applied, u_t
+    prev_action: jnp.ndarray  # (6,) the action before it, u_{t-1}
+    z0: jnp.ndarray  # () the env's initial torso height h
+    control_dt: float  # Ts
+    episode_seconds: float  # Tf
+
+
+def forward_velocity(i: RewardInputs):
+    return i.qvel[0]
+
+
+def lateral_velocity(i: RewardInputs):
+    return i.qvel[1]
+
+
+def vertical_velocity(i: RewardInputs):
+    return i.qvel[2]
+
+
+def forward_position_sq(i: RewardInputs):
+    return i.qpos[0] ** 2
+
+
+def lateral_position_sq(i: RewardInputs):
+    return i.qpos[1] ** 2
+
+
+def height_sq(i: RewardInputs):
+    return (i.qpos[2] / i.z0 - 1.0) ** 2
+
+
+def height_error(i: RewardInputs):
+    return jnp.abs((i.qpos[2] - i.z0) / i.z0)
+
+
+def alive(i: RewardInputs):
+    return jnp.asarray(i.control_dt / i.episode_seconds, dtype=i.qpos.dtype)
+
+
+def prev_action_effort(i: RewardInputs):
+    return jnp.sum(i.prev_action**2)
+
+
+def torque_effort(i: RewardInputs):
+    return jnp.sum(i.action**2)
+
+
+def lateral_velocity_sq(i: RewardInputs):
+    return i.qvel[1] ** 2
+
+
+def vertical_velocity_sq(i: RewardInputs):
+    return i.qvel[2] ** 2
+
+
+def pitch_sq(i: RewardInputs):
+    return euler_zyx(i.qpos[3:7])[1] ** 2
+
+
+def roll_sq(i: RewardInputs):
+    return euler_zyx(i.qpos[3:7])[2] ** 2
+
+
+def yaw_sq(i: RewardInputs):
+    return euler_zyx(i.qpos[3:7])[0] ** 2
+
+
+def vertical_accel_abs(i: RewardInputs):
+    return jnp.abs((i.qvel[2] - i.prev_qvel[2]) / i.control_dt)
+
+
+TERMS: Dict[str, Callable[[RewardInputs], jnp.ndarray]] = {
+    f.__name__: f
+    for f in (forward_velocity, lateral_velocity, vertical_velocity, forward_position_sq,
+              lateral_position_sq, height_sq, height_error, alive, prev_action_effort,
+              torque_effort, lateral_velocity_sq, vertical_velocity_sq, pitch_sq, roll_sq, yaw_sq,
+              vertical_accel_abs)
+}
+TERM_NAMES = tuple(TERMS)
+
+
+def reward_scales(cfg: RewardConfig) -> Dict[str, float]:
+    """The chosen reward's table, term -> signed scale, with cfg.extra_scales applied."""
+    if cfg.name == "r1":
+        table = {
+            "forward_velocity": cfg.r1_forward_velocity,
+            "lateral_position_sq": -cfg.r1_lateral_position,
+            "height_sq": -cfg.r1_height,
+            "alive": cfg.r1_alive,
+            "prev_action_effort": -cfg.r1_prev_action,
+        }
+    elif cfg.name == "r2":
+        table = {
+            "forward_velocity": cfg.k1,
+            "lateral_velocity": -cfg.k2,
+            "vertical_velocity": -cfg.k3,
+            "forward_position_sq": -cfg.k4,
+            "lateral_position_sq": -cfg.k5,
+            "height_sq": -cfg.k6,
+            "alive": cfg.k7,
+            "prev_action_effort": -cfg.k8,
+            "height_error": -cfg.k9,
+        }
+    elif cfg.name == "r3":
+        table = {
+            "forward_velocity": cfg.b1,
+            "lateral_velocity_sq": -cfg.b2,
+            "vertical_velocity_sq": -cfg.b3,
+            "pitch_sq": -cfg.b4 * cfg.b5,
+            "roll_sq": -cfg.b4 * cfg.b6,
+            "yaw_sq": -cfg.b4 * cfg.b7,
+            "vertical_accel_abs": -cfg.b8,
+            "torque_effort": -cfg.b9,
+        }
+    else:
+        raise ConfigError(f"reward.name: unknown reward {cfg.name!r}; choose one of {', '.join(REWARD_NAMES)}")
+    for term, scale in cfg.extra_scales.items():
+        if term not in TERMS:
+            raise ConfigError(f"reward.extra_scales: unknown reward term {term!r}; known terms: {', '.join(TERM_NAMES)}")
+        table[term] = float(scale)
+    return {term: float(scale) for term, scale in table.items()}
+
+
+def compute_terms(inputs: RewardInputs) -> Dict[str, jnp.ndarray]:
+    """Every term's unscaled value (all are computed and logged, whichever reward is chosen)."""
+    return {name: fn(inputs) for name, fn in TERMS.items()}
+
+
+def total_reward(terms: Dict[str, jnp.ndarray], scales: Dict[str, float]) -> jnp.ndarray:
+    """sum(scale * term) over the table."""
+    return sum(scale * terms[name] for name, scale in scales.items())
