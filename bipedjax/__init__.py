@@ -14,5 +14,6 @@ with _contextlib.redirect_stdout(_io.StringIO()):
 
 from bipedjax import config
 from bipedjax.env import BipedEnv, State
+from bipedjax.checkpoint import load_policy
 
-__all__ = ["BipedEnv", "State", "config"]
+__all__ = ["BipedEnv", "State", "config", "load_policy"]

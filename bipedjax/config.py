@@ -11,7 +11,9 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Dict, Literal, Tuple
+from typing import Annotated, Any, Dict, Literal, Optional, Tuple
+
+import tyro
 
 DEFAULT_MODEL_PATH = str(Path(__file__).resolve().parent.parent / "models" / "biped.xml")
 
@@ -56,12 +58,14 @@ class EnvConfig:
     episode_seconds: float = 20.0
     """Episode length Tf in seconds (the paper: 20 s, i.e. 800 agent steps at Ts = 25 ms); reaching
     it is a time-limit truncation, not a termination."""
-    solver_iterations: int = 2
-    """Constraint solver (Newton) iterations per physics step. Few iterations are MJX's biggest
-    speed lever on a CPU; 2 keeps MJX within the tolerance of MuJoCo C that tests/test_fidelity.py
-    checks and keeps standing and walking contacts stable."""
-    solver_ls_iterations: int = 4
-    """Line-search iterations per solver iteration."""
+    solver_iterations: int = 3
+    """Constraint solver (Newton) iterations per physics step, MJX's biggest speed lever on a CPU.
+    At 3 (with 6 line-search iterations) MJX follows MuJoCo C to ~1e-5 m over 1 s of stepping
+    (tests/test_fidelity.py); at 2 the two engines' truncated solves part by centimetres within
+    half a second, and at 1 MJX's physics is visibly wrong. 3 costs ~20% more than 2."""
+    solver_ls_iterations: int = 6
+    """Line-search iterations per solver iteration (fewer than 6 at 3 iterations also lets MJX and
+    C part ways)."""
     init_hip_height: float = 0.18
     """Hip height at reset in metres (the example's 18 cm). The knees bend so that the feet rest flat
     on the floor; with dimension noise the torso height follows the sampled leg lengths."""
@@ -245,6 +249,161 @@ class RandomizeConfig:
                f"randomize: need min_scale <= 1 <= max_scale, got {self.min_scale}, {self.max_scale}")
 
 
+ALGO_NAMES = ("ddpg",)
+NOISE_NAMES = ("ou", "gaussian", "none")
+
+
+def _int_at_least(name: str, value: Any, low: int) -> None:
+    _check(isinstance(value, int) and not isinstance(value, bool) and value >= low,
+           f"{name} must be an integer >= {low}, got {value!r}")
+
+
+def _sizes(name: str, value: Any) -> None:
+    _check(isinstance(value, (tuple, list)) and len(value) >= 1
+           and all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in value),
+           f"{name} must be one or more positive integer layer sizes, got {value!r}")
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """The learner: networks, optimizers and the DDPG update (the paper's Table 1, the MathWorks
+    example's options). TD3 reuses these fields."""
+
+    algo: Literal["ddpg"] = "ddpg"
+    """Learning algorithm (ddpg: the paper's Table 1; td3 comes with its own issue)."""
+    actor_hidden: Tuple[int, ...] = (400, 300)
+    """Actor hidden layer sizes, each followed by ReLU: obs -> 400 -> 300 -> 6 -> tanh (MathWorks)."""
+    critic_hidden: Tuple[int, ...] = (400, 300)
+    """Critic observation-path layer sizes (ReLU between them, none after the last); the action
+    path is one linear layer of the last size, added to the observation path, then ReLU -> 1."""
+    actor_final_init: float = 5e-3
+    """Half-width of the uniform init of the actor's last layer (MathWorks 5e-3; Lillicrap et al.
+    used 3e-3). Other layers: U(+-1/sqrt(fan_in)), weights and biases."""
+    critic_final_init: float = 5e-3
+    """Half-width of the uniform init of the critic's last layer (MathWorks 5e-3; Lillicrap 3e-3)."""
+    actor_lr: float = 1e-3
+    """Actor Adam learning rate (the paper: 1e-3)."""
+    critic_lr: float = 1e-3
+    """Critic Adam learning rate (the paper: 1e-3)."""
+    actor_l2: float = 1e-5
+    """Actor L2 regularization factor lambda: adds lambda/2 * sum(W^2) over the weight matrices
+    (not biases) to the actor loss, as MATLAB's L2RegularizationFactor (MathWorks: 1e-5)."""
+    critic_l2: float = 2e-4
+    """Critic L2 regularization factor, same form (MathWorks: 2e-4)."""
+    grad_clip: float = 1.0
+    """Gradient threshold: the global L2 norm of each network's gradient is clipped to this before
+    Adam (MathWorks: 1). 0 turns clipping off."""
+    discount: float = 0.99
+    """Discount factor gamma (0.99)."""
+    batch_size: int = 256
+    """Minibatch size of each gradient update (256)."""
+    tau: float = 5e-3
+    """Target smoothing factor: target <- tau * online + (1 - tau) * target after each update (5e-3)."""
+
+    def validate(self) -> None:
+        _check(self.algo in ALGO_NAMES, f"agent.algo: unknown algorithm {self.algo!r}; choose one of {', '.join(ALGO_NAMES)}")
+        _sizes("agent.actor_hidden", self.actor_hidden)
+        _sizes("agent.critic_hidden", self.critic_hidden)
+        for name in ("actor_final_init", "critic_final_init", "actor_lr", "critic_lr", "tau"):
+            _positive(f"agent.{name}", getattr(self, name))
+        for name in ("actor_l2", "critic_l2", "grad_clip"):
+            _nonnegative(f"agent.{name}", getattr(self, name))
+        _finite("agent.discount", self.discount)
+        _check(0.0 <= self.discount <= 1.0, f"agent.discount must be in [0, 1], got {self.discount!r}")
+        _check(self.tau <= 1.0, f"agent.tau must be in (0, 1], got {self.tau!r}")
+        _int_at_least("agent.batch_size", self.batch_size, 1)
+
+
+@dataclass(frozen=True)
+class ExplorationConfig:
+    """Action noise added to the actor's output while training (parameter-space noise is
+    `RandomizeConfig`)."""
+
+    noise: Literal["ou", "gaussian", "none"] = "ou"
+    """ou: Ornstein-Uhlenbeck per env and action, x <- x + theta (mu - x) Ts + sigma sqrt(Ts) N(0, 1)
+    (MathWorks' discretization, Ts = env.control_dt), reset to 0 at each episode start; gaussian:
+    i.i.d. sigma N(0, 1) each step; none: the deterministic actor (ablations)."""
+    theta: float = 1.0
+    """OU mean attraction constant (MathWorks: 1)."""
+    mu: float = 0.0
+    """OU mean."""
+    sigma: float = 0.1
+    """Noise standard deviation: OU's sigma (stationary std about sigma / sqrt(2 theta)) or the
+    Gaussian's std (MathWorks: 0.1)."""
+    sigma_decay: float = 0.0
+    """Per agent step (per env) decay rate of sigma, as MATLAB's StandardDeviationDecayRate:
+    sigma_k = max(sigma_min, sigma (1 - sigma_decay)^k). 0: constant."""
+    sigma_min: float = 0.0
+    """Floor of the decayed sigma."""
+
+    def validate(self) -> None:
+        _check(self.noise in NOISE_NAMES, f"exploration.noise: unknown noise {self.noise!r}; choose one of {', '.join(NOISE_NAMES)}")
+        _finite("exploration.mu", self.mu)
+        for name in ("theta", "sigma", "sigma_decay", "sigma_min"):
+            _nonnegative(f"exploration.{name}", getattr(self, name))
+        _check(self.sigma_decay < 1.0, f"exploration.sigma_decay must be < 1, got {self.sigma_decay!r}")
+        _check(self.sigma_min <= self.sigma, f"exploration.sigma_min ({self.sigma_min}) must be <= sigma ({self.sigma})")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """The training loop: parallel envs, step budget, replay, chunks, logs and checkpoints.
+
+    Agent steps are counted summed over all envs (one iteration of the loop = num_envs agent
+    steps); the budget is rounded up to whole chunks of chunk_iterations iterations.
+    """
+
+    num_envs: int = 256
+    """Number of parallel envs (each iteration steps all of them once)."""
+    total_steps: int = 2_000_000
+    """Training budget in agent steps summed over all envs (rounded up to whole chunks)."""
+    seed: int = 0
+    """Random seed (seed k of --num-seeds K uses seed + k)."""
+    num_seeds: int = 1
+    """Independent agents trained at once, vmapped in one compiled program; each has its own logs
+    and checkpoints in <ckpt_dir>/seed_<k>/ when more than one."""
+    updates_per_step: int = 1
+    """Gradient updates (critic, actor, targets) per iteration, i.e. per num_envs agent steps."""
+    warmup_steps: int = 25_600
+    """Agent steps (summed over envs) of uniform random actions, without updates, that fill the
+    replay buffer before learning starts; also after a resume that did not restore the buffer."""
+    replay_capacity: int = 1_000_000
+    """Replay buffer size in transitions (per seed)."""
+    chunk_iterations: int = 50
+    """Iterations per jitted chunk (a lax.scan); logs and checkpoints happen between chunks."""
+    log_interval: int = 100_000
+    """Agent steps between log lines and metrics records (at the next chunk boundary)."""
+    checkpoint_interval: int = 500_000
+    """Agent steps between checkpoints (at the next chunk boundary); one is always written at the
+    end. 0: only at the end."""
+    max_to_keep: int = 3
+    """Checkpoints kept per run (older ones are deleted)."""
+    ckpt_dir: str = "ckpt"
+    """Run directory: checkpoints (<step>/ sub-dirs), metrics.jsonl and tb/ (TensorBoard)."""
+    save_replay: bool = False
+    """Also checkpoint the replay buffer (large: bytes per transition x capacity), for a
+    bit-for-bit resume."""
+    resume: Optional[str] = None
+    """Resume from this run directory's latest checkpoint (its config must match this run's but
+    for total_steps, intervals, progress and tensorboard; train.py takes the saved config as the
+    defaults)."""
+    progress: bool = True
+    """Show a tqdm progress bar."""
+    tensorboard: bool = True
+    """Write TensorBoard event files to <run dir>/tb/."""
+
+    def validate(self) -> None:
+        for name, low in (("num_envs", 1), ("total_steps", 1), ("num_seeds", 1), ("updates_per_step", 0),
+                          ("warmup_steps", 0), ("replay_capacity", 1), ("chunk_iterations", 1),
+                          ("log_interval", 1), ("checkpoint_interval", 0), ("max_to_keep", 1)):
+            _int_at_least(f"train.{name}", getattr(self, name), low)
+        _check(isinstance(self.seed, int) and not isinstance(self.seed, bool) and 0 <= self.seed < 2**31,
+               f"train.seed must be an integer in [0, 2^31), got {self.seed!r}")
+        _check(self.replay_capacity >= self.num_envs,
+               f"train.replay_capacity ({self.replay_capacity}) must hold at least one step of all envs (num_envs {self.num_envs})")
+        _check(isinstance(self.ckpt_dir, str) and self.ckpt_dir != "", "train.ckpt_dir must be a non-empty path")
+
+
 @dataclass(frozen=True)
 class Config:
     """The whole run."""
@@ -255,6 +414,13 @@ class Config:
     """The reward (r1, r2, r3) and its coefficients."""
     randomize: RandomizeConfig = field(default_factory=RandomizeConfig)
     """Parameter-space noise on the physics."""
+    # The learner's parts are flat on the command line (train.py --num-envs 64 --actor-lr 3e-4 --sigma 0.2).
+    agent: Annotated[AgentConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=AgentConfig)
+    """The learner: networks, optimizers, the DDPG update."""
+    exploration: Annotated[ExplorationConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=ExplorationConfig)
+    """Action noise while training."""
+    train: Annotated[TrainConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=TrainConfig)
+    """The training loop, replay, logs and checkpoints."""
 
     def validate(self) -> "Config":
         for f in dataclasses.fields(self):
@@ -298,3 +464,56 @@ def replace_path(config: Any, path: str, value: Any) -> Any:
     return dataclasses.replace(config, **{head: value})
 
 
+
+
+@dataclass(frozen=True)
+class GaitConfig:
+    """Thresholds of the gait classifier (`bipedjax.analysis.classify_gait`, where the rule is
+    documented) that sorts evaluation episodes into the paper's res1..res4. Lengths relative to
+    the leg are in leg lengths L = thigh + shank (0.2 m for the nominal robot). `evaluate.py
+    --override gait.<field>=<value>` changes them."""
+
+    contact_height: float = 0.001
+    """A foot is on the ground while the lowest point of its box is below this, in metres (the
+    standing feet sink about 0.2 mm into MuJoCo's soft floor)."""
+    min_swing_steps: int = 2
+    """A touchdown (a step) needs at least this many control steps (2 = 50 ms) in the air before
+    it; shorter flights are contact chatter."""
+    min_touchdowns: int = 4
+    """Touchdowns of both feet together needed before an episode can be called one-legged."""
+    hop_step_share: float = 0.75
+    """One-legged when one foot makes at least this share of all touchdowns (3:1 or worse)."""
+    min_alternation: float = 0.5
+    """One-legged when fewer than this fraction of consecutive touchdowns switch feet (walking:
+    near 1, hopping on one foot: near 0)."""
+    lead_threshold: float = 0.25
+    """One-legged ("left leg significantly precedes the right") when one foot is ahead of the other
+    by more than this, in leg lengths, averaged over the episode (0.25 L = 5 cm, a foot's length)."""
+    min_steps_per_foot: int = 2
+    """Both legs are used when each foot makes at least this many touchdowns."""
+    max_froude: float = 0.1
+    """Too fast (res3) above this Froude number v^2 / (g L) of the forward speed: 0.1 is 0.44 m/s
+    for L = 0.2 m, 2.2 leg lengths per second, twice the r3 reward's design walking speed."""
+    max_flight_fraction: float = 0.2
+    """Too fast (res3, running or bounding) when both feet are off the ground for more than this
+    fraction of the episode (walking has no flight phase)."""
+    min_speed: float = 0.25
+    """Good walking (res4) needs a forward speed of at least this, in leg lengths per second
+    (0.05 m/s for L = 0.2 m)."""
+    max_lateral_drift: float = 0.15
+    """Good walking (res4) ends at most this far, in metres, to the side of its start."""
+    max_heading: float = 0.35
+    """Good walking (res4) ends with |yaw| at most this, in radians (20 degrees)."""
+
+    def validate(self) -> "GaitConfig":
+        for name in ("contact_height", "lead_threshold", "max_froude", "max_lateral_drift", "max_heading"):
+            _positive(f"gait.{name}", getattr(self, name))
+        for name in ("min_speed", "max_flight_fraction"):
+            _nonnegative(f"gait.{name}", getattr(self, name))
+        for name in ("min_swing_steps", "min_touchdowns", "min_steps_per_foot"):
+            value = getattr(self, name)
+            _check(isinstance(value, int) and not isinstance(value, bool) and value >= 1,
+                   f"gait.{name} must be an integer >= 1, got {value!r}")
+        for name in ("hop_step_share", "min_alternation", "max_flight_fraction"):
+            _check(0.0 <= getattr(self, name) <= 1.0, f"gait.{name} must be in [0, 1], got {getattr(self, name)!r}")
+        return self

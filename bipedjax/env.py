@@ -135,7 +135,9 @@ class BipedEnv(brax_base.Env):
         info = {**info, "prev_action": action, "step": step, "final_obs": obs}
         next_state = State(
             pipeline_state=data, obs=obs, reward=reward.astype(jnp.float32),
-            done=terminated.astype(jnp.float32), metrics=self._metrics(terms, blown_up.astype(jnp.float32)),
+            done=terminated.astype(jnp.float32),
+            # Keys that wrappers added (brax's EvalWrapper adds "reward") are kept, as brax envs do.
+            metrics={**state.metrics, **self._metrics(terms, blown_up.astype(jnp.float32))},
             info=info, truncation=truncated.astype(jnp.float32))
         if self.auto_reset:
             next_state = self._reset_finished(next_state, terminated | truncated)

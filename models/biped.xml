@@ -22,15 +22,20 @@
   - Physics step 5 ms with the implicitfast integrator: the joint damping (1 N m s/rad on links
     of ~1e-4 kg m^2, a time constant of ~0.1 ms) is integrated implicitly, which keeps this very
     light, strongly damped robot stable at a step 50x longer than an explicit scheme allows.
-  - armature 1e-4 kg m^2 on each hinge (about the lower leg's own inertia about the knee): it
-    keeps the 20 g feet from chattering on contact at this step; its effect on the gait is small
-    because the damping, not inertia, sets the joints' speed (3 N m / 1 N m s = 3 rad/s).
+  - armature 3e-3 kg m^2 on each hinge (a geared motor's reflected rotor inertia, ~30x the lower
+    leg's own inertia about the knee). With the Newton solver capped at 2 iterations for speed,
+    lighter joints leave the constraint problem ill-conditioned: random-torque episodes blew up
+    (32 of 32 at 1e-4, 1 of 32 at 1e-3, 0 of 64 at 3e-3 in MuJoCo C). The joints' speed is still
+    set by the damping (3 N m / 1 N m s = 3 rad/s), reached within I/b = 3 ms, an eighth of Ts.
   - Joint limits use MuJoCo's soft limits (timeconst 20 ms) instead of the example's
     1e4 N m/rad spring, which on these inertias would need a microsecond step.
-  - Contact: the example's 500 N/m and 50 N s/m are given per unit robot mass in MuJoCo's
-    direct solref form (-stiffness, -damping) in 1/s^2 and 1/s: 500/0.271 ~ 1850 and
-    50/0.271 ~ 185. Friction: MuJoCo has one coefficient; 0.8 lies between the example's
-    kinetic 0.7 and static 0.9. bipedjax/randomize.py perturbs these pair values per env.
+  - Contact: the example's 500 N/m and 50 N s/m, taken per unit robot mass, become MuJoCo's
+    direct solref form (-stiffness, -damping) in 1/s^2 and 1/s: 500/0.271 ~ 1850 for the
+    stiffness. The damping would map to 185/s, but at our 5 ms step that is b dt ~ 0.93 and
+    made the feet chatter (contacts flickering on and off after landing); we use 100/s, a
+    damping ratio of 100 / (2 sqrt(1850)) ~ 1.16, which settles in one or two control steps.
+    Friction: MuJoCo has one coefficient; 0.8 lies between the example's kinetic 0.7 and
+    static 0.9. bipedjax/randomize.py perturbs these pair values per env.
   - Only the feet touch the floor: every geom has contype = conaffinity = 0 and the two
     foot-floor contacts are explicit pairs (4 contact points each, box against plane).
   - Solver: Newton with few iterations (see bipedjax/config.py, EnvConfig) for speed on MJX.
@@ -38,7 +43,7 @@
 <mujoco model="bipedjax_biped">
   <compiler angle="degree" autolimits="true"/>
   <option timestep="0.005" integrator="implicitfast" cone="pyramidal" solver="Newton"
-          iterations="4" ls_iterations="8" gravity="0 0 -9.80665">
+          iterations="3" ls_iterations="6" gravity="0 0 -9.80665">
     <flag eulerdamp="disable"/>
   </option>
 
@@ -58,7 +63,7 @@
 
   <default>
     <geom contype="0" conaffinity="0" density="1000"/>
-    <joint type="hinge" axis="0 -1 0" damping="1" stiffness="0" armature="0.0001" limited="true"/>
+    <joint type="hinge" axis="0 -1 0" damping="1" stiffness="0" armature="0.003" limited="true"/>
     <motor gear="3" ctrlrange="-1 1" ctrllimited="true"/>
     <default class="thigh">
       <geom type="cylinder" size="0.0075 0.05" pos="0 0 -0.05"/>
@@ -111,9 +116,9 @@
 
   <contact>
     <pair name="right_foot_floor" geom1="floor" geom2="right_foot" condim="3"
-          friction="0.8 0.8 0.005 0.0001 0.0001" solref="-1850 -185"/>
+          friction="0.8 0.8 0.005 0.0001 0.0001" solref="-1850 -100"/>
     <pair name="left_foot_floor" geom1="floor" geom2="left_foot" condim="3"
-          friction="0.8 0.8 0.005 0.0001 0.0001" solref="-1850 -185"/>
+          friction="0.8 0.8 0.005 0.0001 0.0001" solref="-1850 -100"/>
   </contact>
 
   <actuator>

@@ -1,0 +1,148 @@
+"""Shared pieces of the benchmarks: timing, machine and version records, table formatting.
+
+Every figure is a median of >= 3 timed repeats taken after a warm-up call (which pays the
+compile), each repeat ending in `jax.block_until_ready`. Lines that are compared with each other
+are timed in interleaved rounds (A, B, C, A, B, C, ...), so that load from other processes on a
+shared machine falls on all of them alike and their ratio stays meaningful.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from importlib import metadata
+from pathlib import Path
+from typing import Callable, Dict, List, Mapping, Sequence
+
+REPO = Path(__file__).resolve().parent.parent
+
+# mujoco.mjx prints a line when its optional warp backend is absent; bipedjax imports it quietly.
+with contextlib.redirect_stdout(io.StringIO()):
+    import bipedjax  # noqa: F401
+
+import jax  # noqa: E402  (after bipedjax: see above)
+
+
+def time_interleaved(fns: Mapping[str, Callable[[], object]], repeats: int, warmup: int = 1) -> Dict[str, List[float]]:
+    """Wall seconds per call of each thunk, timed in interleaved rounds after `warmup` untimed calls.
+
+    Each thunk must return what it computed (a pytree of arrays, or None for host-side work);
+    the timer stops after `jax.block_until_ready` on it.
+    """
+    if repeats < 1:
+        raise ValueError(f"repeats must be >= 1, got {repeats}")
+    for fn in fns.values():
+        for _ in range(warmup):
+            jax.block_until_ready(fn())
+    seconds: Dict[str, List[float]] = {name: [] for name in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            start = time.perf_counter()
+            jax.block_until_ready(fn())
+            seconds[name].append(time.perf_counter() - start)
+    return seconds
+
+
+def median(values: Sequence[float]) -> float:
+    return float(statistics.median(values))
+
+
+def spread(values: Sequence[float]) -> float:
+    """Relative spread (max - min) / median of repeated timings: a noise indicator."""
+    m = median(values)
+    return float((max(values) - min(values)) / m) if m > 0 else 0.0
+
+
+def machine_info() -> Dict[str, object]:
+    """What the figures were measured on."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    mem_gib = None
+    try:
+        import psutil
+
+        mem_gib = round(psutil.virtual_memory().total / 2**30, 1)
+    except ImportError:
+        pass
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except AttributeError:
+        usable = os.cpu_count()
+    try:
+        load = [round(x, 2) for x in os.getloadavg()]
+    except OSError:
+        load = None
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "usable_cores": usable,
+        "memory_gib": mem_gib,
+        "system": f"{platform.system()} {platform.release()}",
+        "python": platform.python_version(),
+        "jax_devices": [str(d) for d in jax.devices()],
+        "load_average_at_start": load,
+    }
+
+
+def versions() -> Dict[str, str]:
+    out = {}
+    for pkg in ("jax", "jaxlib", "mujoco", "mujoco-mjx", "brax", "flax", "optax", "numpy",
+                "torch", "stable-baselines3", "gymnasium"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            pass
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True,
+                                text=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=REPO,
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+        out["bipedjax_commit"] = commit + ("+dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return out
+
+
+def write_json(path: str | os.PathLike, payload: Mapping) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(payload, indent=2, sort_keys=False) + "\n")
+
+
+def markdown_table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
+    """A GitHub Markdown table; floats are printed with thousands separators or 2-3 digits."""
+
+    def fmt(v):
+        if v is None:
+            return "–"
+        if isinstance(v, float):
+            if abs(v) >= 100:
+                return f"{v:,.0f}"
+            if abs(v) >= 10:
+                return f"{v:.1f}"
+            return f"{v:.3g}" if abs(v) < 1 else f"{v:.2f}"
+        if isinstance(v, int):
+            return f"{v:,}"
+        return str(v)
+
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---:" for _ in header) + "|"]
+    lines += ["| " + " | ".join(fmt(v) for v in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def log(*args) -> None:
+    print(*args, file=sys.stderr, flush=True)

@@ -1,0 +1,399 @@
+"""The benchmark: physics, compile, memory, training and peers, in one run, with table and plots.
+
+    python benchmarks/run.py                         # full run (<= 30 min), results in benchmarks/results/
+    python benchmarks/run.py --quick --json /tmp/b.json --out /tmp/b   # everything small
+    python benchmarks/run.py --parts physics compile # some parts only
+
+Parts:
+  physics   physics steps/s of bare batched `mjx.step`, the full env step, MuJoCo C
+            single-threaded (an `mj_step` loop from Python, as a Gymnasium env steps it) and
+            MuJoCo C via `mujoco.rollout` on all cores, for num_envs 1 ... 4096 (powers of 4), on
+            the same model, solver settings and random actions (see env_sps.py for how), and the
+            ratio of each to MuJoCo C. The lines of one batch size are timed interleaved.
+  compile   seconds to trace and compile `jax.jit(jax.vmap(env.step))` (and the training chunk,
+            from the trainer) from scratch.
+  memory    peak resident memory of a short default training run (`train.py` in a child
+            process) and the replay buffer's bytes.
+  training  agent steps/s and updates/s of training, from benchmarks/train_sps.py (the trainer's).
+  peers     brax's SAC on our MJX env; Stable-Baselines3 DDPG and TD3 on `bipedjax/Biped-v0`
+            (the `peers` extra; skipped with a message when it is not installed). See peers.py.
+
+Every figure is measured after a warm-up compile with `block_until_ready`, as the median of
+>= 3 repeats; every comparison is a ratio of figures taken in the same run. The machine, the
+versions and the settings go into the JSON next to the figures; figures vary by machine, and on
+a machine shared with other jobs by the minute (each line's `spread` says how much).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+import traceback
+from pathlib import Path
+from typing import Any, Callable, Dict, List, Optional, Sequence
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+import common  # noqa: E402
+import env_sps  # noqa: E402
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+
+import bipedjax  # noqa: E402
+
+PARTS = ("physics", "compile", "memory", "training", "peers")
+FULL_NUM_ENVS = (1, 4, 16, 64, 256, 1024, 4096)
+QUICK_NUM_ENVS = (16,)
+RESULTS_DIR = Path(__file__).resolve().parent / "results"
+
+
+# ---------------------------------------------------------------------------------------------
+# physics
+# ---------------------------------------------------------------------------------------------
+def run_physics(env: bipedjax.BipedEnv, num_envs: Sequence[int], steps: int, repeats: int) -> List[Dict[str, Any]]:
+    rows = []
+    lines = env_sps.Lines(bare_mjx=True, env=True, mujoco_c=True, mj_step=True)
+    for n in num_envs:
+        common.log(f"[physics] num_envs {n} ...")
+        row = env_sps.measure_batch(env, n, steps, repeats, lines)
+        c1 = row["mujoco_c_1thread_physics_sps"]
+        for name in ("bare_mjx", "env", "mujoco_c"):
+            row[f"{name}_over_mujoco_c_1thread"] = row[f"{name}_physics_sps"] / c1
+        rows.append(row)
+        common.log(f"[physics]   bare {row['bare_mjx_physics_sps']:,.0f}  env {row['env_physics_sps']:,.0f}  "
+                   f"C-1thread {c1:,.0f}  C-rollout {row['mujoco_c_physics_sps']:,.0f} physics steps/s")
+    return rows
+
+
+# ---------------------------------------------------------------------------------------------
+# compile
+# ---------------------------------------------------------------------------------------------
+def run_compile(env: bipedjax.BipedEnv, num_envs: int, repeats: int, training_config=None) -> Dict[str, Any]:
+    """Seconds to trace + compile the env step (a fresh `jax.jit` each time) and the training chunk."""
+    states = env_sps.standing_states(env, num_envs)
+    actions = env_sps.random_actions(num_envs, 1)[0]
+    env_s = []
+    for _ in range(repeats):
+        _, s = env_sps.compile_timed(jax.jit(jax.vmap(env.step)), states, actions)
+        env_s.append(s)
+    out: Dict[str, Any] = {"num_envs": num_envs, "repeats": repeats, "env_step_s": common.median(env_s),
+                           "env_step_s_all": env_s}
+    trainer = _import_optional("bipedjax.trainer")
+    if trainer is None:
+        out["training_chunk"] = "skipped: bipedjax.trainer is not there"
+        return out
+    try:
+        cfg = training_config if training_config is not None else default_training_config(quick=False)
+        chunk_s = []
+        for _ in range(repeats):
+            fns = trainer.make_train(cfg)
+            ts = fns.init(trainer.seed_keys(cfg))
+            _, s = env_sps.compile_timed(fns.chunk, ts)
+            chunk_s.append(s)
+        out.update({"training_chunk_s": common.median(chunk_s), "training_chunk_s_all": chunk_s,
+                    "training_num_envs": cfg.train.num_envs,
+                    "training_chunk_iterations": cfg.train.chunk_iterations})
+    except Exception as err:  # the trainer is another engineer's moving target: report, don't die
+        out["training_chunk"] = f"failed: {type(err).__name__}: {err}"
+        common.log(traceback.format_exc())
+    return out
+
+
+def default_training_config(quick: bool):
+    """The trainer's default config; for --quick, small (few envs, short chunks, small buffer)."""
+    from bipedjax.config import Config, replace_path
+
+    cfg = Config()
+    if quick:
+        for path, value in (("train.num_envs", 16), ("train.chunk_iterations", 4)):
+            try:
+                cfg = replace_path(cfg, path, value)
+            except Exception:
+                pass
+    return cfg
+
+
+# ---------------------------------------------------------------------------------------------
+# memory
+# ---------------------------------------------------------------------------------------------
+TRAIN_PY = common.REPO / "train.py"
+_RSS_WRAPPER = (
+    "import resource, subprocess, sys\n"
+    "p = subprocess.run(sys.argv[1:])\n"
+    "print('MAXRSS_KIB', resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, p.returncode)\n"
+)
+
+
+def run_memory(quick: bool, timeout_s: float) -> Dict[str, Any]:
+    """Peak RSS of `train.py` (default config, a short step budget) in a child process of its own,
+    and the replay buffer's bytes at the default config."""
+    out: Dict[str, Any] = {}
+    trainer = _import_optional("bipedjax.trainer")
+    if trainer is not None:
+        try:
+            fns = trainer.make_train(default_training_config(quick=False))
+            out["replay_bytes"] = int(fns.buffer.nbytes)
+            out["replay_bytes_per_transition"] = int(fns.buffer.bytes_per_transition)
+            out["replay_capacity"] = int(fns.buffer.nbytes // max(1, fns.buffer.bytes_per_transition))
+        except Exception as err:
+            out["replay"] = f"failed: {type(err).__name__}: {err}"
+    else:
+        out["replay"] = "skipped: bipedjax.trainer is not there"
+    if not TRAIN_PY.exists():
+        out["peak_rss"] = "skipped: train.py is not there"
+        return out
+    args = short_training_args(quick)
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-c", _RSS_WRAPPER, sys.executable, str(TRAIN_PY), *args,
+               "--train.ckpt-dir", os.path.join(tmp, "run")]
+        start = time.perf_counter()
+        try:
+            p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s, cwd=common.REPO)
+        except subprocess.TimeoutExpired:
+            out["peak_rss"] = f"failed: train.py ran past {timeout_s:.0f} s"
+            return out
+        wall = time.perf_counter() - start
+    line = [l for l in p.stdout.splitlines() if l.startswith("MAXRSS_KIB")]
+    if not line or line[-1].split()[2] != "0":
+        out["peak_rss"] = f"failed: train.py exited with {line[-1].split()[2] if line else '?'}: {p.stderr[-800:]}"
+        return out
+    out.update({"peak_rss_bytes": int(line[-1].split()[1]) * 1024, "train_args": args, "train_wall_s": wall})
+    return out
+
+
+def short_training_args(quick: bool) -> List[str]:
+    """A short run at the default config: a few chunks past warm-up (the buffer is allocated in
+    full at start, so its peak memory is the run's)."""
+    if quick:
+        return ["--train.num-envs", "16", "--train.total-steps", "2048"]
+    return ["--train.total-steps", str(200_000)]
+
+
+# ---------------------------------------------------------------------------------------------
+# training and peers (other engineers' code, used when it is there)
+# ---------------------------------------------------------------------------------------------
+def run_training(quick: bool) -> Dict[str, Any]:
+    train_sps = _import_optional("train_sps")
+    if train_sps is None:
+        return {"skipped": "benchmarks/train_sps.py is not there yet"}
+    fn = getattr(train_sps, "benchmark", None)
+    if fn is None:
+        return {"skipped": "benchmarks/train_sps.py has no benchmark(quick=...) function"}
+    return fn(quick=quick)
+
+
+def run_peers(quick: bool) -> Dict[str, Any]:
+    import peers
+
+    return peers.run(quick=quick)
+
+
+# ---------------------------------------------------------------------------------------------
+# output
+# ---------------------------------------------------------------------------------------------
+def markdown(result: Dict[str, Any]) -> str:
+    m = result["machine"]
+    v = result["versions"]
+    s = result.get("settings", {})
+    out = [f"# bipedjax benchmark{' (quick)' if result.get('quick') else ''}", "",
+           f"Machine: {m['cpu']}, {m['usable_cores']} cores, {m['memory_gib']} GiB; {m['system']}; "
+           f"load average at start {m['load_average_at_start']}. "
+           f"jax {v.get('jax')}, mujoco {v.get('mujoco')}, mujoco-mjx {v.get('mujoco-mjx')}, brax {v.get('brax')}. "
+           f"Figures vary by machine (and on a shared machine by the minute).", ""]
+    if s:
+        out += [f"Settings: Newton solver, {s['solver_iterations']} iterations, {s['solver_ls_iterations']} line-search "
+                f"iterations, {s['integrator']}, dt {s['physics_dt']} s, {s['substeps']} physics steps per agent "
+                f"step, {s['contact_pairs']} foot-floor pairs; {s['steps_per_call']} agent steps per timed call, "
+                f"median of {s['repeats']} interleaved rounds.", ""]
+    rows = result.get("physics")
+    if isinstance(rows, list):
+        out += ["## Physics steps/s", "",
+                common.markdown_table(
+                    ["num_envs", "bare mjx.step", "env step", "env agent steps/s", "MuJoCo C 1 thread",
+                     f"MuJoCo C rollout ({rows[0].get('mujoco_c_threads')} thr)", "env / bare (time)",
+                     "bare / C rollout", "env / C rollout", "env / C 1 thread"],
+                    [[r["num_envs"], r["bare_mjx_physics_sps"], r["env_physics_sps"], r["env_agent_sps"],
+                      r["mujoco_c_1thread_physics_sps"], r["mujoco_c_physics_sps"], r["env_over_bare_time"],
+                      r["bare_mjx_over_mujoco_c"], r["env_over_mujoco_c"], r["env_over_mujoco_c_1thread"]]
+                     for r in rows]), ""]
+    c = result.get("compile")
+    if isinstance(c, dict):
+        out += ["## Compile", "", f"- env step (`jax.jit(jax.vmap(env.step))`, {c['num_envs']} envs): "
+                f"{c['env_step_s']:.1f} s (median of {c['repeats']})"]
+        if "training_chunk_s" in c:
+            out.append(f"- training chunk ({c['training_num_envs']} envs, {c['training_chunk_iterations']} iterations): "
+                       f"{c['training_chunk_s']:.1f} s (median of {c['repeats']})")
+        else:
+            out.append(f"- training chunk: {c.get('training_chunk')}")
+        out.append("")
+    mem = result.get("memory")
+    if isinstance(mem, dict):
+        out += ["## Memory", ""]
+        if "peak_rss_bytes" in mem:
+            out.append(f"- peak RSS of `train.py {' '.join(mem['train_args'])}`: {mem['peak_rss_bytes'] / 2**20:,.0f} MiB")
+        else:
+            out.append(f"- peak RSS: {mem.get('peak_rss')}")
+        if "replay_bytes" in mem:
+            out.append(f"- replay buffer at the default config: {mem['replay_bytes'] / 2**20:,.1f} MiB "
+                       f"({mem['replay_bytes_per_transition']} bytes per transition)")
+        else:
+            out.append(f"- replay buffer: {mem.get('replay')}")
+        out.append("")
+    for part in ("training", "peers"):
+        p = result.get(part)
+        if isinstance(p, dict):
+            out += [f"## {part.capitalize()}", ""]
+            if "markdown" in p:
+                out += [p["markdown"], ""]
+            else:
+                out += [f"- {k}: {v}" for k, v in p.items() if not isinstance(v, (list, dict))] + [""]
+    errors = result.get("errors")
+    if errors:
+        out += ["## Errors", ""] + [f"- {k}: {v}" for k, v in errors.items()] + [""]
+    return "\n".join(out)
+
+
+def plot(result: Dict[str, Any], out_dir: Path) -> List[str]:
+    """Scaling plots (PNG): physics steps/s vs num_envs per line and the ratios to MuJoCo C;
+    training steps/s vs num_envs when the training part has rows."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    rows = result.get("physics")
+    if isinstance(rows, list) and rows:
+        n = [r["num_envs"] for r in rows]
+        fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 4.6))
+        styles = {"bare_mjx": ("bare mjx.step (vmap)", "C0", "o-"), "env": ("env step (vmap)", "C1", "s-"),
+                  "mujoco_c": (f"MuJoCo C rollout ({rows[0].get('mujoco_c_threads')} threads)", "C2", "^-"),
+                  "mujoco_c_1thread": ("MuJoCo C, 1 thread, mj_step loop", "C3", "v--")}
+        for key, (label, color, style) in styles.items():
+            ax.plot(n, [r[f"{key}_physics_sps"] for r in rows], style, color=color, label=label)
+        ax.set(xscale="log", yscale="log", xlabel="num_envs", ylabel="physics steps / s",
+               title="Physics throughput")
+        ax.set_xticks(n, [str(x) for x in n])
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+        for key, (label, color, style) in list(styles.items())[:2]:
+            ax2.plot(n, [r[f"{key}_over_mujoco_c"] for r in rows], style, color=color, label=f"{label} / C rollout")
+            ax2.plot(n, [r[f"{key}_over_mujoco_c_1thread"] for r in rows], style.replace("-", ":"), color=color,
+                     alpha=0.6, label=f"{label} / C 1 thread")
+        ax2.axhline(1.0, color="k", lw=0.8)
+        ax2.set(xscale="log", yscale="log", xlabel="num_envs", ylabel="ratio of physics steps/s",
+                title="MJX relative to MuJoCo C")
+        ax2.set_xticks(n, [str(x) for x in n])
+        ax2.grid(True, which="both", alpha=0.3)
+        ax2.legend(fontsize=8)
+        m = result["machine"]
+        fig.suptitle(f"bipedjax physics, {m['cpu']} ({m['usable_cores']} cores), jax {result['versions'].get('jax')}",
+                     fontsize=9)
+        fig.tight_layout()
+        path = out_dir / "physics_scaling.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(str(path))
+    training = result.get("training")
+    trows = training.get("rows") if isinstance(training, dict) else None
+    if trows and all("num_envs" in r for r in trows):
+        fig, ax = plt.subplots(figsize=(6.5, 4.6))
+        keys = [k for k in trows[0] if k.endswith("_sps") or k.endswith("per_s")]
+        for i, k in enumerate(keys):
+            ax.plot([r["num_envs"] for r in trows], [r.get(k) for r in trows], "o-", color=f"C{i}", label=k)
+        ax.set(xscale="log", yscale="log", xlabel="num_envs", ylabel="per second", title="Training throughput")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        path = out_dir / "training_scaling.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(str(path))
+    return written
+
+
+# ---------------------------------------------------------------------------------------------
+def _import_optional(name: str):
+    """Import a module that another engineer may not have written yet; None when it is absent."""
+    try:
+        return importlib.import_module(name)
+    except ModuleNotFoundError as err:
+        if err.name == name or name.startswith(str(err.name) + "."):
+            return None
+        raise
+
+
+def main(argv: Optional[Sequence[str]] = None) -> Dict[str, Any]:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS), help="which parts to run (default all)")
+    p.add_argument("--quick", action="store_true", help="everything small (<= 2 minutes)")
+    p.add_argument("--num-envs", type=int, nargs="+", default=None,
+                   help=f"physics batch sizes (default {' '.join(map(str, FULL_NUM_ENVS))}; quick "
+                        f"{' '.join(map(str, QUICK_NUM_ENVS))})")
+    p.add_argument("--steps-per-call", type=int, default=None, help="agent steps per timed physics call (default 8, quick 4)")
+    p.add_argument("--repeats", type=int, default=None, help="timed rounds (default 5, quick 3)")
+    p.add_argument("--json", default=None, help="write the JSON here (default: <out>/benchmark.json)")
+    p.add_argument("--out", default=None, help="folder for the Markdown table and the PNG plots "
+                                               "(default benchmarks/results; with --quick none unless given)")
+    args = p.parse_args(argv)
+
+    quick = args.quick
+    num_envs = args.num_envs or (QUICK_NUM_ENVS if quick else FULL_NUM_ENVS)
+    steps = args.steps_per_call or (4 if quick else 8)
+    repeats = args.repeats or (3 if quick else 5)
+    out_dir = Path(args.out) if args.out else (None if quick else RESULTS_DIR)
+    json_path = args.json or (str(out_dir / "benchmark.json") if out_dir else None)
+
+    t0 = time.perf_counter()
+    env = bipedjax.BipedEnv()
+    result: Dict[str, Any] = {"machine": common.machine_info(), "versions": common.versions(), "quick": quick,
+                              "parts": list(args.parts), "settings": env_sps.settings(env, steps, repeats)}
+    result["settings"]["num_envs"] = list(num_envs)
+    errors: Dict[str, str] = {}
+    seconds: Dict[str, float] = {}
+
+    def part(name: str, fn: Callable[[], Any]):
+        if name not in args.parts:
+            return
+        start = time.perf_counter()
+        try:
+            result[name] = fn()
+        except Exception as err:  # one broken part must not lose the others' figures
+            errors[name] = f"{type(err).__name__}: {err}"
+            common.log(traceback.format_exc())
+        seconds[name] = time.perf_counter() - start
+
+    part("physics", lambda: run_physics(env, num_envs, steps, repeats))
+    part("compile", lambda: run_compile(env, min(1024, max(num_envs)), 1 if quick else 3,
+                                        default_training_config(quick)))
+    part("memory", lambda: run_memory(quick, timeout_s=300 if quick else 900))
+    part("training", lambda: run_training(quick))
+    part("peers", lambda: run_peers(quick))
+    result["errors"] = errors
+    result["part_seconds"] = seconds
+    result["total_seconds"] = time.perf_counter() - t0
+
+    text = markdown(result)
+    print(text)
+    if json_path:
+        common.write_json(json_path, result)
+        common.log(f"[run] wrote {json_path}")
+    if out_dir:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / "benchmark.md").write_text(text + "\n")
+        result["plots"] = plot(result, out_dir)
+        if json_path:
+            common.write_json(json_path, result)
+        common.log(f"[run] wrote {out_dir / 'benchmark.md'} and {', '.join(result['plots'])}")
+    return result
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,266 @@
+"""Orbax checkpoints of a training run, resume, and `load_policy` (the only module importing orbax).
+
+Layout of a run directory (`train.ckpt_dir`, default `ckpt/`; with --num-seeds K > 1, seed k's run
+directory is `<ckpt_dir>/seed_<k>/`, each laid out as below and each loadable on its own):
+
+  <run dir>/
+    <step>/            one checkpoint; <step> = agent steps summed over all envs, e.g. 1024000/
+      state/           orbax StandardSave of the TrainState without the replay buffer: actor,
+                       critic, both targets, both Adam states, update counter, env states, OU
+                       noise state, episode accumulators, iteration counter, RNG key
+      config/          orbax JsonSave of `bipedjax.config.to_dict(config)`: the whole run's config
+      host/            orbax JsonSave of the host-side log state (episode count, last 250 rewards)
+      replay/          only with --save-replay: StandardSave of the replay buffer (data + ring
+                       position and size); bytes per transition x capacity
+    metrics.jsonl, tb/ the run's log (see bipedjax/trainer.py)
+
+A checkpoint is written at every `train.checkpoint_interval` agent steps and at the end; the last
+`train.max_to_keep` are kept. Orbax writes each step into a temporary directory and renames it to
+<step>/ only when complete, so a run killed mid-save leaves the previous checkpoint usable (the
+unfinished `<step>.orbax-checkpoint-tmp-*` is ignored here). Saves are synchronous: the training
+carry is donated to the next chunk, so it must not be read after that.
+
+To read a checkpoint without bipedjax's trainer: `state` restores, without a target, as nested
+dicts (actor parameters at ["agent"]["actor_params"], a flax params dict for
+`bipedjax.networks.Actor`); `config` is plain JSON. Zero-size arrays (unused MJX fields) are not
+stored (orbax refuses them); `restore_run` recreates them from the template.
+
+`load_policy(run_dir, step=None) -> (policy, config)`: `policy(obs)` is the jitted deterministic
+actor for one observation (29,) or a batch (N, 29), returning actions in [-1, 1]; `config` is the
+`Config` rebuilt from the JSON. Resume without a saved replay buffer starts from an empty buffer,
+which the trainer refills with `train.warmup_steps` of random actions before learning resumes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+from pathlib import Path
+from typing import Any, Callable, Dict, List, Optional, Tuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import orbax.checkpoint as ocp
+
+from bipedjax.config import Config, ConfigError, from_dict, to_dict
+
+logging.getLogger("absl").setLevel(logging.ERROR)  # orbax's absl warnings about read-only dirs etc.
+
+RESUME_MAY_DIFFER = ("total_steps", "resume", "ckpt_dir", "log_interval", "checkpoint_interval",
+                     "max_to_keep", "progress", "tensorboard", "save_replay")
+"""TrainConfig fields that a resumed run may change; any other difference is refused."""
+
+
+class CheckpointError(ValueError):
+    """A checkpoint directory is missing, empty, unreadable or does not fit the run."""
+
+
+# writing ----------------------------------------------------------------------------------
+def manager(run_dir: Path, max_to_keep: int) -> ocp.CheckpointManager:
+    """A CheckpointManager for writing a run's checkpoints into run_dir."""
+    run_dir = Path(run_dir).absolute()
+    run_dir.mkdir(parents=True, exist_ok=True)
+    options = ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True, enable_async_checkpointing=False)
+    return ocp.CheckpointManager(run_dir, options=options)
+
+
+def _drop_empty(tree):
+    return jax.tree.map(lambda x: None if np.size(x) == 0 else x, tree)
+
+
+def save(mgr: ocp.CheckpointManager, step: int, ts, config: Config, host: Dict[str, Any], save_replay: bool) -> None:
+    """Write one seed's TrainState `ts` (no seed axis) as checkpoint `step`."""
+    items = {
+        "state": ocp.args.StandardSave(_drop_empty(ts.replace(replay=None))),
+        "config": ocp.args.JsonSave(to_dict(config)),
+        "host": ocp.args.JsonSave(host),
+    }
+    if save_replay:
+        items["replay"] = ocp.args.StandardSave(ts.replay)
+    mgr.save(step, args=ocp.args.Composite(**items), force=True)
+    mgr.wait_until_finished()
+
+
+# reading ----------------------------------------------------------------------------------
+def _steps(run_dir: Path) -> List[int]:
+    return sorted(int(p.name) for p in run_dir.iterdir() if p.is_dir() and p.name.isdigit())
+
+
+def resolve(run_dir: Path, step: Optional[int] = None) -> Tuple[Path, int]:
+    """(the run dir, the step to read), or a CheckpointError naming the directory and the problem."""
+    run_dir = Path(run_dir)
+    if not run_dir.exists():
+        raise CheckpointError(f"checkpoint directory {run_dir} does not exist")
+    if not run_dir.is_dir():
+        raise CheckpointError(f"checkpoint directory {run_dir} is not a directory")
+    steps = _steps(run_dir)
+    if not steps:
+        seeds = sorted(p.name for p in run_dir.glob("seed_*") if p.is_dir())
+        if seeds:
+            raise CheckpointError(f"checkpoint directory {run_dir} holds one run per seed ({', '.join(seeds)}): "
+                                  f"pass one of them, e.g. {run_dir / seeds[0]}")
+        unfinished = sorted(p.name for p in run_dir.glob("*.orbax-checkpoint-tmp*"))
+        what = f"only an unfinished save ({unfinished[0]})" if unfinished else "no <step>/ sub-directories"
+        raise CheckpointError(f"checkpoint directory {run_dir} holds no finished checkpoint ({what})")
+    if step is None:
+        step = steps[-1]
+    elif step not in steps:
+        raise CheckpointError(f"checkpoint directory {run_dir} has no step {step} (steps: {', '.join(map(str, steps))})")
+    missing = [item for item in ("state", "config") if not (run_dir / str(step) / item).is_dir()]
+    if missing:
+        raise CheckpointError(f"checkpoint {run_dir / str(step)} is corrupt or incomplete: missing {', '.join(missing)}/")
+    return run_dir, step
+
+
+def _reader(run_dir: Path) -> ocp.CheckpointManager:
+    options = ocp.CheckpointManagerOptions(create=False, read_only=True)
+    return ocp.CheckpointManager(Path(run_dir).absolute(), options=options)
+
+
+def _restore(run_dir: Path, step: int, **items) -> Any:
+    try:
+        with _reader(run_dir) as mgr:
+            return mgr.restore(step, args=ocp.args.Composite(**items))
+    except Exception as err:  # orbax/tensorstore raise many kinds; report them as one
+        detail = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise CheckpointError(f"checkpoint {Path(run_dir) / str(step)} is corrupt or unreadable: "
+                              f"{type(err).__name__}: {detail[:300]}") from err
+
+
+def load_config(run_dir: Path, step: Optional[int] = None) -> Config:
+    """The Config saved with a checkpoint (a parent of seed_<k>/ dirs reads seed_0's)."""
+    run_dir = Path(run_dir)
+    if run_dir.is_dir() and not _steps(run_dir) and (run_dir / "seed_0").is_dir():
+        run_dir = run_dir / "seed_0"
+    run_dir, step = resolve(run_dir, step)
+    data = _restore(run_dir, step, config=ocp.args.JsonRestore()).config
+    try:
+        return from_dict(data)
+    except (ConfigError, TypeError) as err:
+        raise CheckpointError(f"checkpoint {run_dir / str(step)} has a config this version cannot read: {err}") from err
+
+
+def seed_dirs(root: Path, num_seeds: int) -> List[Path]:
+    root = Path(root)
+    return [root] if num_seeds == 1 else [root / f"seed_{k}" for k in range(num_seeds)]
+
+
+def config_differences(saved: Config, new: Config) -> List[str]:
+    """Dotted names of the fields that differ, the resumable TrainConfig fields excepted."""
+    a, b = to_dict(saved), to_dict(new)
+    for d in (a, b):
+        for name in RESUME_MAY_DIFFER:
+            d["train"].pop(name, None)
+
+    def diff(x, y, prefix):
+        if isinstance(x, dict) and isinstance(y, dict):
+            out = []
+            for key in sorted(set(x) | set(y)):
+                out += diff(x.get(key), y.get(key), f"{prefix}{key}.")
+            return out
+        return [] if _same(x, y) else [f"{prefix[:-1]} (saved {x!r}, now {y!r})"]
+
+    return diff(a, b, "")
+
+
+def _same(x, y) -> bool:
+    if isinstance(x, (list, tuple)) and isinstance(y, (list, tuple)):
+        return len(x) == len(y) and all(_same(u, v) for u, v in zip(x, y))
+    return x == y
+
+
+def check_resume(config: Config, resume_dir: Path) -> List[Tuple[Path, int]]:
+    """Refuse a resume whose checkpoint is unusable or whose config differs; returns (dir, step)s."""
+    found = []
+    for d in seed_dirs(resume_dir, config.train.num_seeds):
+        d, step = resolve(d)
+        saved = load_config(d, step)
+        differences = config_differences(saved, config)
+        if differences:
+            raise ConfigError(f"cannot resume {d}: the config differs from the saved one in "
+                              + "; ".join(differences[:5]) + (" ..." if len(differences) > 5 else ""))
+        found.append((d, step))
+    steps = {step for _, step in found}
+    if len(steps) > 1:
+        raise CheckpointError(f"cannot resume {resume_dir}: the seeds' latest checkpoints differ ({sorted(steps)})")
+    return found
+
+
+def has_replay(resume_dir: Path, config: Config) -> bool:
+    return all((d / str(step) / "replay").is_dir() for d, step in check_resume(config, resume_dir))
+
+
+def _abstract(tree):
+    sharding = jax.sharding.SingleDeviceSharding(jax.devices()[0])
+    return jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=sharding), tree)
+
+
+def _refill_empty(template, restored):
+    """Put the zero-size leaves that `save` left out back, from the template's shapes."""
+    is_none = lambda x: x is None  # noqa: E731
+    leaves, treedef = jax.tree.flatten(template, is_leaf=is_none)
+    got = jax.tree.flatten(restored, is_leaf=is_none)[0]
+    if len(got) != len(leaves):
+        raise CheckpointError("the checkpointed state does not fit this version's training state")
+    return jax.tree.unflatten(treedef, [
+        None if t is None else jnp.zeros(t.shape, t.dtype) if g is None else g for t, g in zip(leaves, got)])
+
+
+def restore_run(config: Config, resume_dir: Path, fns) -> Tuple[Any, int, List[Dict[str, Any]]]:
+    """The seed-stacked TrainState, its step and the seeds' host log states, from resume_dir."""
+    from bipedjax.trainer import seed_keys, stack_seeds  # avoids a cycle: trainer imports us lazily
+
+    found = check_resume(config, resume_dir)
+    batched = jax.eval_shape(fns.init, seed_keys(config))
+    one_seed = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape[1:], x.dtype), batched)
+    state_template = one_seed.replace(replay=None)
+    states, hosts = [], []
+    for d, step in found:
+        items = {"state": ocp.args.StandardRestore(_abstract(_drop_empty(state_template))),
+                 "host": ocp.args.JsonRestore()}
+        with_replay = (d / str(step) / "replay").is_dir()
+        if with_replay:
+            items["replay"] = ocp.args.StandardRestore(_abstract(one_seed.replay))
+        restored = _restore(d, step, **items)
+        state = _refill_empty(state_template, restored.state)
+        replay = restored.replay if with_replay else fns.buffer.init()
+        states.append(state.replace(replay=replay))
+        hosts.append(dict(restored.host or {}))
+    step = found[0][1]
+    return stack_seeds(states), step, hosts
+
+
+# the policy -------------------------------------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class Policy:
+    """The deterministic actor of a checkpoint: `policy(obs)` for obs (29,) or (N, 29)."""
+
+    params: Any
+    apply: Callable
+    step: int
+    run_dir: Path
+
+    def __call__(self, obs) -> jax.Array:
+        return self.apply(self.params, jnp.asarray(obs, jnp.float32))
+
+
+def load_policy(ckpt_dir, step: Optional[int] = None) -> Tuple[Policy, Config]:
+    """(policy, config) from a run directory's checkpoint (the latest, or `step`).
+
+    Raises CheckpointError (a ValueError) naming the directory when it is missing, empty, holds
+    per-seed runs (pass `<dir>/seed_<k>`), or is corrupt.
+    """
+    from bipedjax.networks import make_networks
+    from bipedjax.task import ACTION_SIZE
+
+    run_dir, step = resolve(Path(ckpt_dir), step)
+    config = load_config(run_dir, step)
+    state = _restore(run_dir, step, state=ocp.args.StandardRestore()).state
+    try:
+        actor_params = jax.tree.map(jnp.asarray, state["agent"]["actor_params"])
+    except (KeyError, TypeError) as err:
+        raise CheckpointError(f"checkpoint {run_dir / str(step)} holds no actor parameters") from err
+    actor, _ = make_networks(config.agent, ACTION_SIZE)
+    return Policy(params=actor_params, apply=jax.jit(actor.apply), step=step, run_dir=run_dir), config

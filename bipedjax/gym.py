@@ -1,0 +1,241 @@
+"""The biped as a Gymnasium env over MuJoCo's C engine: `gymnasium.make("bipedjax/Biped-v0")`.
+
+The same task as the MJX env (`bipedjax.env.BipedEnv`), computed by the same pure functions:
+observations (`task.observe`), reward terms and scales (`bipedjax.rewards`), termination and the
+blow-up check (`task.is_terminated`, `task.is_blown_up`), the parameter-space noise
+(`randomize.sample_params` and `randomize.model_fields`, copied into this env's `MjModel` at
+every reset) and the reset pose (`BipedEnv.initial_qpos`). Only the physics differs: `mj_step`
+in float64 instead of `mjx.step` in float32. `tests/test_gym.py` checks that both envs give the
+same observations and rewards for the same state and action.
+
+Keys: `reset(seed=...)` seeds Gymnasium's generator, from which each reset draws a JAX key;
+`reset(options={"key": key})` uses a JAX key directly and then draws exactly the physics
+parameters and initial pose that `BipedEnv.reset(key)` draws, so an episode can be replayed in
+either engine.
+
+Episodes end as in the MJX env: `terminated` on a fall, stray, tip or blown-up physics (reward 0
+and the last good observation, `info["nonfinite"]` set); `truncated` at the time limit Tf
+(`EnvConfig.episode_seconds`), inside the env (no `TimeLimit` wrapper is needed or added).
+`info` holds the step count, every unscaled reward term as `reward/<term>`, and the episode's
+physics parameters.
+
+It is a plain Gymnasium env (float32 Box spaces), so Stable-Baselines3, CleanRL and the rest of
+the Gymnasium world can use it; `render()` draws an RGB frame with `mujoco.Renderer`
+(offscreen; set `MUJOCO_GL=egl` or `osmesa` before importing mujoco on a headless machine).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+from typing import Any, Dict, Optional, Tuple
+
+import gymnasium
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from bipedjax import rewards, task
+from bipedjax.config import Config, to_dict
+from bipedjax.env import BipedEnv
+from bipedjax.randomize import PhysicsParams, model_fields, sample_params
+
+ENV_ID = "bipedjax/Biped-v0"
+
+
+class _TaskFunctions:
+    """The shared task functions, jitted once per config (they take numpy arrays)."""
+
+    def __init__(self, config: Config):
+        self.mjx_env = BipedEnv(config, auto_reset=False)  # for initial_qpos, layout, nominal
+        self.reset = jax.jit(self._reset)
+        self.step = jax.jit(self._step)
+
+    def _reset(self, rng):
+        """BipedEnv.reset's draws: (params, model fields, qpos, z0, obs) for a JAX key."""
+        env = self.mjx_env
+        key_params, key_pose, _ = jax.random.split(rng, 3)  # the split of BipedEnv.reset
+        params = sample_params(key_params, env.config.randomize)
+        qpos, z0 = env.initial_qpos(params, key_pose)
+        obs = task.observe(qpos, jnp.zeros(env.mj_model.nv, jnp.float32),
+                           jnp.zeros(task.ACTION_SIZE, jnp.float32), z0, env.layout)
+        return params, model_fields(env.nominal, params), qpos, z0, obs
+
+    def _step(self, qpos, qvel, prev_qvel, action, prev_action, z0, prev_obs, engine_blown_up):
+        """BipedEnv.step's task part, after the physics: (obs, reward, terms, terminated, blown_up)."""
+        env = self.mjx_env
+        cfg = env.config.env
+        qpos = qpos.astype(jnp.float32)
+        qvel = qvel.astype(jnp.float32)
+        blown_up = task.is_blown_up(qpos, qvel, cfg.max_qvel) | engine_blown_up
+        inputs = rewards.RewardInputs(
+            qpos=qpos, qvel=qvel, prev_qvel=prev_qvel.astype(jnp.float32), action=action,
+            prev_action=prev_action, z0=z0, control_dt=cfg.control_dt, episode_seconds=cfg.episode_seconds)
+        terms = rewards.compute_terms(inputs)
+        reward = rewards.total_reward(terms, env.reward_scales)
+        obs = task.observe(qpos, qvel, action, z0, env.layout)
+        reward = jnp.where(blown_up, 0.0, reward)
+        terms = {k: jnp.where(blown_up, 0.0, v) for k, v in terms.items()}
+        obs = jnp.where(blown_up, prev_obs, obs)
+        terminated = task.is_terminated(qpos, cfg) | blown_up
+        return obs, reward.astype(jnp.float32), terms, terminated, blown_up
+
+
+@functools.lru_cache(maxsize=8)
+def _task_functions(config_json: str) -> _TaskFunctions:
+    from bipedjax.config import from_dict
+
+    return _TaskFunctions(from_dict(json.loads(config_json)))
+
+
+def task_functions(config: Config) -> _TaskFunctions:
+    """The jitted task functions for a config, shared by every env built with an equal config."""
+    return _task_functions(json.dumps(to_dict(config), sort_keys=True))
+
+
+class BipedGymEnv(gymnasium.Env):
+    """The paper's biped in MuJoCo's C engine, with the MJX env's task (see the module docstring).
+
+    Args:
+      config: the run's `bipedjax.config.Config` (default `Config()`); `config.randomize`
+        controls the parameter-space noise (`enabled=False` for the nominal robot).
+      render_mode: None or "rgb_array".
+      width, height: frame size of `render()` in pixels.
+      camera: the MJCF camera `render()` looks through ("track" follows the torso), or -1 for
+        the free camera.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 40}
+
+    def __init__(self, config: Optional[Config] = None, render_mode: Optional[str] = None,
+                 width: int = 640, height: int = 480, camera: Any = "track"):
+        super().__init__()
+        self.config = (config or Config()).validate()
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.config.env.control_dt))}
+        self._fns = task_functions(self.config)
+        mjx_env = self._fns.mjx_env
+        self.model = mujoco.MjModel.from_xml_path(self.config.env.model_path)
+        self.model.opt.timestep = self.config.env.physics_dt
+        self.model.opt.iterations = self.config.env.solver_iterations
+        self.model.opt.ls_iterations = self.config.env.solver_ls_iterations
+        self.data = mujoco.MjData(self.model)
+        self.layout = mjx_env.layout
+        self.substeps = self.config.env.substeps
+        self.episode_steps = self.config.env.episode_steps
+        self.dt = self.config.env.control_dt
+        self.reward_scales = dict(mjx_env.reward_scales)
+
+        self.observation_space = gymnasium.spaces.Box(-np.inf, np.inf, (task.OBS_SIZE,), np.float32)
+        self.action_space = gymnasium.spaces.Box(-1.0, 1.0, (task.ACTION_SIZE,), np.float32)
+
+        self._width, self._height, self._camera = width, height, camera
+        self._renderer: Optional[mujoco.Renderer] = None
+        self.params: Optional[PhysicsParams] = None
+        self._z0 = np.float32(0.0)
+        self._obs = np.zeros(task.OBS_SIZE, np.float32)
+        self._prev_action = np.zeros(task.ACTION_SIZE, np.float32)
+        self._step_count = 0
+
+    # Gymnasium interface ------------------------------------------------------------------
+    def reset(self, *, seed: Optional[int] = None, options: Optional[Dict[str, Any]] = None):
+        """A new episode. options: {"key": a JAX PRNG key} replays `BipedEnv.reset(key)`."""
+        super().reset(seed=seed)
+        key = (options or {}).get("key")
+        if key is None:
+            key = jax.random.PRNGKey(int(self.np_random.integers(0, 2**31 - 1)))
+        params, fields, qpos, z0, obs = self._fns.reset(key)
+        self.params = jax.tree.map(np.asarray, params)
+        for name, value in fields.items():  # this episode's physics, as the MJX env's model has it
+            getattr(self.model, name)[...] = np.asarray(value)
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:] = np.asarray(qpos)
+        mujoco.mj_forward(self.model, self.data)
+        self._z0 = np.asarray(z0)
+        self._obs = np.asarray(obs)
+        self._prev_action = np.zeros(task.ACTION_SIZE, np.float32)
+        self._step_count = 0
+        return self._obs.copy(), self._info({}, False)
+
+    def step(self, action):
+        action = np.clip(np.asarray(action, np.float32).reshape(task.ACTION_SIZE), -1.0, 1.0)
+        prev_qvel = self.data.qvel.copy()
+        warnings_before = self._bad_physics_warnings()
+        self.data.ctrl[:] = action
+        for _ in range(self.substeps):
+            mujoco.mj_step(self.model, self.data)
+        # MuJoCo C resets the data itself (and warns) on a non-finite or huge acceleration, where
+        # MJX would let the NaN through: both count as blown up.
+        engine_blown_up = self._bad_physics_warnings() > warnings_before
+        obs, reward, terms, terminated, blown_up = self._fns.step(
+            self.data.qpos, self.data.qvel, prev_qvel, action, self._prev_action, self._z0, self._obs,
+            np.bool_(engine_blown_up))
+        self._obs = np.asarray(obs)
+        self._prev_action = action
+        self._step_count += 1
+        terminated = bool(terminated)
+        truncated = self._step_count >= self.episode_steps and not terminated
+        info = self._info({f"reward/{k}": float(v) for k, v in terms.items()}, bool(blown_up))
+        return self._obs.copy(), float(reward), terminated, truncated, info
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.model, self._height, self._width)
+        self._renderer.update_scene(self.data, camera=self._camera)
+        return self._renderer.render()
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # helpers -----------------------------------------------------------------------------
+    def set_state(self, qpos, qvel, prev_action=None, z0=None, qacc_warmstart=None) -> np.ndarray:
+        """Put the physics in a given state (e.g. an MJX env's), keeping the episode's parameters.
+
+        Returns the observation of that state. `prev_action` (default: unchanged) is the action
+        the next reward's u_{t-1} refers to; `z0` the episode's initial torso height;
+        `qacc_warmstart` (default zeros) the solver's warm start, which matters at the few solver
+        iterations the config uses.
+        """
+        self.data.qpos[:] = np.asarray(qpos, np.float64)
+        self.data.qvel[:] = np.asarray(qvel, np.float64)
+        self.data.qacc_warmstart[:] = 0.0 if qacc_warmstart is None else np.asarray(qacc_warmstart, np.float64)
+        mujoco.mj_forward(self.model, self.data)
+        if prev_action is not None:
+            self._prev_action = np.asarray(prev_action, np.float32)
+        if z0 is not None:
+            self._z0 = np.asarray(z0, np.float32)
+        self._obs = np.asarray(task.observe(
+            jnp.asarray(self.data.qpos, jnp.float32), jnp.asarray(self.data.qvel, jnp.float32),
+            jnp.asarray(self._prev_action), self._z0, self.layout))
+        return self._obs.copy()
+
+    def _bad_physics_warnings(self) -> int:
+        return int(self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
+
+    def _info(self, terms: Dict[str, float], nonfinite: bool) -> Dict[str, Any]:
+        return {"step": self._step_count, "nonfinite": nonfinite, "z0": float(self._z0),
+                "params": _params_dict(self.params),
+                **terms}
+
+
+def _params_dict(params: Optional[PhysicsParams]) -> Dict[str, float]:
+    if params is None:
+        return {}
+    return {f.name: float(getattr(params, f.name)) for f in dataclasses.fields(params)}
+
+
+def register() -> None:
+    """Register `bipedjax/Biped-v0` with Gymnasium (done on `import bipedjax`)."""
+    if ENV_ID not in gymnasium.registry:
+        gymnasium.register(id=ENV_ID, entry_point="bipedjax.gym:BipedGymEnv")
+
+
+register()

@@ -1,0 +1,594 @@
+"""Evaluate a trained biped policy: rollouts, the paper's statistics and gait classes, torques,
+plots and a video.
+
+    python evaluate.py ckpt/                      # the latest checkpoint, 20 episodes on MJX
+    python evaluate.py ckpt/ --step 1024000 --episodes 50 --param-noise off
+    python evaluate.py ckpt/ --backend mujoco     # the same policy in MuJoCo's C engine
+    python evaluate.py ckpt/ --override randomize.friction_std=0.3 --override env.episode_seconds=10
+
+It loads the checkpoint and the run's config (`bipedjax.load_policy`), runs deterministic
+episodes of the full length Tf (batched on MJX, or one by one in the Gymnasium C-engine env
+`bipedjax.gym`), and writes into `--out` (default `<ckpt>/eval/`):
+
+  report.json                  every number below (schema: `build_report`)
+  fig05_training_reward.png    training episode reward and average reward (from metrics.jsonl)
+  fig06_reward_q0.png          training episode reward vs the critic's Q0
+  fig07_joint_torques.png      joint torques of the right and left leg, one episode
+  fig08_torque_energy.png      torque energy and mechanical work per leg over time
+  fig09_translations.png       torso X / Y / Z over time (the paper's Figs. 9 and 12)
+  fig13_orientation.png        torso roll / pitch / yaw over time
+  gait_contacts.png            foot contact timeline (gait diagram)
+  fig11_reward_by_gait.png     evaluation episode rewards by gait class (res1..res4)
+  rollout.mp4                  the plotted episode rendered offscreen (skip with --no-video)
+
+The per-episode figures and the video show the episode with the highest reward unless
+`--plot-episode` picks one. Episode i of an evaluation uses the i-th of `--episodes` keys split
+from `--seed`, on both backends, so it meets the same physics parameters and initial pose.
+
+A run trained with --num-seeds K > 1 has one run directory per seed (`ckpt/seed_<k>/`);
+`evaluate.py ckpt/` then evaluates each seed into `<out>/seed_<k>/` and writes a summary
+report.json. Errors (a missing directory, no checkpoint, a corrupt checkpoint, a model the
+policy does not fit, a bad option) print one line and exit with status 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import sys
+import time
+import warnings
+from pathlib import Path
+from typing import Any, Dict, List, Optional, Sequence, Tuple
+
+# Headless default: MuJoCo's offscreen rendering through EGL unless the user chose a backend.
+if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+    os.environ["MUJOCO_GL"] = "egl"
+os.environ.setdefault("JAX_PLATFORMS", "cpu")  # set JAX_PLATFORMS=cuda to evaluate on a GPU
+
+
+def _import_mujoco() -> Optional[str]:
+    """Import mujoco; if its GL backend cannot load, import it with rendering disabled.
+
+    Returns why rendering is unavailable, or None. (mujoco picks its GL backend from MUJOCO_GL
+    at import time, and an unusable one makes the import itself fail.)
+    """
+    try:
+        import mujoco  # noqa: F401
+
+        return None
+    except Exception as err:  # noqa: BLE001 - any failure of the GL backend's import
+        chosen = os.environ.get("MUJOCO_GL", "")
+        for name in list(sys.modules):
+            if name.split(".")[0] in ("mujoco", "OpenGL"):
+                del sys.modules[name]
+        os.environ["MUJOCO_GL"] = "disable"
+        import mujoco  # noqa: F401
+
+        return f"MUJOCO_GL={chosen!r} could not be loaded ({type(err).__name__}: {str(err)[:120]})"
+
+
+GL_IMPORT_ERROR = _import_mujoco()
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from bipedjax import analysis  # noqa: E402
+from bipedjax.checkpoint import CheckpointError, load_policy  # noqa: E402
+from bipedjax.config import DEFAULT_MODEL_PATH, Config, ConfigError, GaitConfig, replace_path, to_dict  # noqa: E402
+from bipedjax.env import BipedEnv  # noqa: E402
+from bipedjax.randomize import model_fields  # noqa: E402
+
+
+class EvalError(Exception):
+    """A problem to report in one line (no traceback)."""
+
+
+# ----------------------------------------------------------------------------------------------
+# Command line
+# ----------------------------------------------------------------------------------------------
+def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(
+        prog="evaluate.py",
+        description="Evaluate a bipedjax checkpoint: episode statistics, gait classes (res1..res4), "
+                    "torque analysis, the paper's figures and a video.")
+    p.add_argument("ckpt", type=Path, help="run directory written by train.py (e.g. ckpt/)")
+    p.add_argument("--step", type=int, default=None, help="checkpoint step to load (default: the latest)")
+    p.add_argument("--episodes", type=int, default=20, help="number of evaluation episodes (default: 20)")
+    p.add_argument("--param-noise", choices=("on", "off"), default=None,
+                   help="parameter-space noise on the physics: on (the run's noise kinds and scales), "
+                        "off (the nominal robot); default: as in training")
+    p.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
+                   help="change a config field for the evaluation, e.g. randomize.friction_std=0.3, "
+                        "env.episode_seconds=10, or a gait threshold gait.max_froude=0.2 (repeatable)")
+    p.add_argument("--backend", choices=("mjx", "mujoco"), default="mjx",
+                   help="mjx: batched on MJX (default); mujoco: MuJoCo's C engine via the Gymnasium env")
+    p.add_argument("--out", type=Path, default=None, help="output directory (default: <ckpt>/eval/)")
+    p.add_argument("--no-video", action="store_true", help="skip the MP4")
+    p.add_argument("--video-seconds", type=float, default=10.0, help="length of the video in seconds (default 10)")
+    p.add_argument("--video-fps", type=int, default=20, help="video frame rate (default 20)")
+    p.add_argument("--plot-episode", type=int, default=None,
+                   help="episode shown in the per-episode figures and the video (default: the best)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the episodes' keys (default 0)")
+    args = p.parse_args(argv)
+    if args.episodes < 1:
+        p.error(f"--episodes must be >= 1, got {args.episodes}")
+    if args.video_seconds <= 0 or args.video_fps < 1:
+        p.error("--video-seconds must be > 0 and --video-fps >= 1")
+    return args
+
+
+def parse_override(item: str) -> Tuple[str, str]:
+    key, sep, value = item.partition("=")
+    if not sep or not key.strip():
+        raise EvalError(f"--override {item!r}: expected KEY=VALUE, e.g. randomize.friction_std=0.3")
+    return key.strip(), value.strip()
+
+
+def _convert(path: str, current: Any, text: str) -> Any:
+    """The override's text as the type of the field it replaces."""
+    try:
+        if isinstance(current, bool):
+            lowered = text.lower()
+            if lowered not in ("true", "false", "on", "off", "1", "0", "yes", "no"):
+                raise ValueError("expected true or false")
+            return lowered in ("true", "on", "1", "yes")
+        if isinstance(current, int):
+            return int(text)
+        if isinstance(current, float):
+            return float(text)
+        if isinstance(current, (tuple, list)):
+            value = json.loads(text) if text.startswith("[") else [v for v in text.split(",") if v]
+            return tuple(type(current[0])(v) for v in value) if current else tuple(value)
+        if isinstance(current, dict):
+            value = json.loads(text)
+            if not isinstance(value, dict):
+                raise ValueError("expected a JSON object")
+            return value
+        return text
+    except (ValueError, TypeError) as err:
+        raise EvalError(f"--override {path}={text}: {err}") from None
+
+
+def _get_path(config: Any, path: str) -> Any:
+    value = config
+    for part in path.split("."):
+        if not dataclasses.is_dataclass(value) or part not in {f.name for f in dataclasses.fields(value)}:
+            raise EvalError(f"--override {path}: unknown config key (no field {part!r} in {type(value).__name__})")
+        value = getattr(value, part)
+    return value
+
+
+def apply_overrides(config: Config, gait: GaitConfig, items: Sequence[str]):
+    """(config, gait config, {key: value}) with the --override items applied and validated."""
+    applied = {}
+    for item in items:
+        key, text = parse_override(item)
+        if key.startswith("gait."):
+            value = _convert(key, _get_path(gait, key[5:]), text)
+            gait = replace_path(gait, key[5:], value)
+        else:
+            value = _convert(key, _get_path(config, key), text)
+            config = replace_path(config, key, value)
+        applied[key] = value
+    return config, gait, applied
+
+
+# ----------------------------------------------------------------------------------------------
+# Loading
+# ----------------------------------------------------------------------------------------------
+def load(ckpt: Path, step: Optional[int]):
+    """(policy, config) or an EvalError naming the directory and the problem."""
+    try:
+        return load_policy(ckpt, step)
+    except (CheckpointError, ConfigError) as err:
+        raise EvalError(str(err)) from None
+    except Exception as err:  # noqa: BLE001 - anything else from a broken checkpoint, in one line
+        raise EvalError(f"checkpoint {ckpt} could not be loaded: {type(err).__name__}: {_first_line(err)}") from None
+
+
+def _first_line(err: BaseException) -> str:
+    text = str(err).strip()
+    return text.splitlines()[0][:300] if text else type(err).__name__
+
+
+def resolve_model_path(config: Config, where: Path) -> Config:
+    """The run's model file; a run copied from elsewhere falls back to this checkout's model."""
+    path = Path(config.env.model_path)
+    if path.is_file():
+        return config
+    if path.name == Path(DEFAULT_MODEL_PATH).name and Path(DEFAULT_MODEL_PATH).is_file():
+        print(f"note: the run's model {path} does not exist here; using {DEFAULT_MODEL_PATH}")
+        return replace_path(config, "env.model_path", DEFAULT_MODEL_PATH)
+    raise EvalError(f"checkpoint {where}: its model file {path} does not exist "
+                    "(pass --override env.model_path=PATH)")
+
+
+def check_compatible(policy, config: Config, where: Path) -> BipedEnv:
+    """The evaluation env, after checking that the policy fits its observations and actions."""
+    try:
+        env = BipedEnv(config, auto_reset=False)
+    except ConfigError as err:
+        raise EvalError(f"bad evaluation config: {err}") from None
+    except ValueError as err:
+        raise EvalError(f"checkpoint {where} is from an incompatible model: {_first_line(err)}") from None
+    try:
+        action = np.asarray(policy(np.zeros((2, env.observation_size), np.float32)))
+    except Exception as err:  # noqa: BLE001 - flax shape errors and the like
+        raise EvalError(f"checkpoint {where} is from an incompatible model: its actor cannot act on the env's "
+                        f"{env.observation_size} observations with the saved network "
+                        f"({type(err).__name__}: {_first_line(err)[:200]})") from None
+    if action.shape != (2, env.action_size):
+        raise EvalError(f"checkpoint {where} is from an incompatible model: its actor gives actions of shape "
+                        f"{action.shape[1:]}, the env takes ({env.action_size},)")
+    return env
+
+
+# ----------------------------------------------------------------------------------------------
+# Rollouts
+# ----------------------------------------------------------------------------------------------
+def episode_physics(env: BipedEnv, params_list: List[Dict[str, float]]):
+    """Per episode: (total mass, leg length, foot box half-sizes) under its physics parameters."""
+    from bipedjax.randomize import PhysicsParams
+
+    n = env.nominal
+    masses, legs, feet = [], [], []
+    for p in params_list:
+        fields = model_fields(n, PhysicsParams(**{k: jnp.asarray(v, jnp.float32) for k, v in p.items()}))
+        body_pos = np.asarray(fields["body_pos"])
+        masses.append(float(np.asarray(fields["body_mass"]).sum()))
+        legs.append(float(-body_pos[n.shank_bodies[0], 2] - body_pos[n.foot_bodies[0], 2]))
+        feet.append(np.asarray(fields["geom_size"])[n.foot_geoms[0]])
+    return np.asarray(masses), np.asarray(legs), np.stack(feet)
+
+
+def _params_dicts(params, episodes: int) -> List[Dict[str, float]]:
+    names = [f.name for f in dataclasses.fields(params)]
+    return [{k: float(np.asarray(getattr(params, k))[e]) for k in names} for e in range(episodes)]
+
+
+def rollout_mjx(env: BipedEnv, policy, keys: jax.Array) -> analysis.Rollout:
+    """All episodes at once: a jitted scan of the vmapped env over the full episode length."""
+    steps = env.episode_steps
+    joints = env.layout.joint_qvel
+    feet = env.nominal.foot_geoms
+    apply = getattr(policy, "apply", None)
+    params = getattr(policy, "params", None)
+    act = (lambda p, obs: apply(p, obs)) if apply is not None else (lambda p, obs: policy(obs))
+
+    def run(actor_params, keys):
+        first = jax.vmap(env.reset)(keys)
+
+        def step_and_record(state, _):
+            action = act(actor_params, state.obs)  # (E, 6)
+            state = jax.vmap(env.step)(state, action)
+            d = state.pipeline_state
+            record = {
+                "qpos": d.qpos, "qvel": d.qvel, "torque": d.qfrc_actuator[:, joints],
+                "reward": state.reward, "terminated": state.done, "truncated": state.truncation,
+                "nonfinite": state.metrics["env/nonfinite_resets"],
+                "foot_pos": d.geom_xpos[:, feet], "foot_mat": d.geom_xmat[:, feet].reshape(-1, 2, 9),
+            }
+            return state, record
+
+        _, records = jax.lax.scan(step_and_record, first, None, length=steps)
+        return first.pipeline_state.qpos, first.pipeline_state.qvel, first.info["params"], records
+
+    qpos0, qvel0, ep_params, rec = jax.device_get(jax.jit(run)(params, keys))
+    rec = {k: np.swapaxes(np.asarray(v), 0, 1) for k, v in rec.items()}  # (E, T, ...)
+    episodes = keys.shape[0]
+    return _make_rollout(env, qpos0, qvel0, rec, _params_dicts(ep_params, episodes))
+
+
+def rollout_mujoco(config: Config, env: BipedEnv, policy, keys: jax.Array) -> analysis.Rollout:
+    """One episode at a time in the Gymnasium C-engine env, with the same keys as on MJX."""
+    from bipedjax.gym import BipedGymEnv
+
+    gym_env = BipedGymEnv(config)
+    steps = env.episode_steps
+    joints = env.layout.joint_qvel
+    feet = env.nominal.foot_geoms
+    names = ("qpos", "qvel", "torque", "reward", "terminated", "truncated", "nonfinite", "foot_pos", "foot_mat")
+    recs = {k: [] for k in names}
+    qpos0, qvel0, params = [], [], []
+    for key in keys:
+        obs, info = gym_env.reset(options={"key": key})
+        d = gym_env.data
+        qpos0.append(d.qpos.copy())
+        qvel0.append(d.qvel.copy())
+        params.append(info["params"])
+        ep = {k: [] for k in names}
+        for _ in range(steps):
+            obs, reward, terminated, truncated, info = gym_env.step(np.asarray(policy(obs)))
+            for k, v in (("qpos", d.qpos), ("qvel", d.qvel), ("torque", d.qfrc_actuator[joints]),
+                         ("reward", reward), ("terminated", terminated), ("truncated", truncated),
+                         ("nonfinite", info["nonfinite"]), ("foot_pos", d.geom_xpos[feet]),
+                         ("foot_mat", d.geom_xmat[feet])):
+                ep[k].append(np.array(v, dtype=np.float64))
+            if terminated or truncated:
+                break
+        for k in names:  # pad a finished episode to the full length (masked by Rollout.length)
+            pad = np.zeros_like(ep[k][-1]) if k in ("reward", "terminated", "truncated", "nonfinite") else ep[k][-1]
+            recs[k].append(np.stack(ep[k] + [pad] * (steps - len(ep[k]))))
+    gym_env.close()
+    rec = {k: np.stack(v) for k, v in recs.items()}
+    return _make_rollout(env, np.stack(qpos0), np.stack(qvel0), rec, params)
+
+
+def _make_rollout(env: BipedEnv, qpos0, qvel0, rec, params) -> analysis.Rollout:
+    joints = env.layout.joint_qvel
+    mass, leg, foot_half = episode_physics(env, params)
+    qpos = np.concatenate([np.asarray(qpos0)[:, None], rec["qpos"]], 1).astype(np.float64)
+    qvel = np.concatenate([np.asarray(qvel0)[:, None], rec["qvel"]], 1).astype(np.float64)
+    sole = analysis.sole_heights(rec["foot_pos"], rec["foot_mat"], foot_half[:, None, None, :])
+    return analysis.Rollout(
+        qpos=qpos, qvel=qvel, torque=rec["torque"].astype(np.float64), joint_vel=qvel[..., joints],
+        reward=rec["reward"].astype(np.float64), terminated=rec["terminated"] > 0.5,
+        truncated=rec["truncated"] > 0.5, nonfinite=rec["nonfinite"] > 0.5,
+        foot_pos=rec["foot_pos"].astype(np.float64), sole_height=sole, mass=mass, leg_length=leg,
+        params=params, dt=env.dt, episode_steps=env.episode_steps)
+
+
+# ----------------------------------------------------------------------------------------------
+# Report
+# ----------------------------------------------------------------------------------------------
+def build_report(r: analysis.Rollout, gaits: List[Dict[str, Any]], torque: Dict[str, Any], *, backend: str,
+                 step: int, ckpt: Path, overrides: Dict[str, Any], config: Config, gait_cfg: GaitConfig,
+                 param_noise: bool, seed: int, plot_episode: int) -> Dict[str, Any]:
+    """report.json: every number of the evaluation (units: m, s, rad, N m, J)."""
+    s = analysis.episode_stats(r)
+    labels = [g["class"] for g in gaits]
+    per_episode = []
+    for e in range(r.num_episodes):
+        per_episode.append({
+            "episode": e, "class": labels[e], "reason": gaits[e]["reason"], "reward": s["reward"][e],
+            "length": int(s["length"][e]), "seconds": s["seconds"][e], "fell": bool(s["fell"][e]),
+            "forward_distance": s["forward_distance"][e], "forward_speed": s["forward_speed"][e],
+            "lateral_drift": s["lateral_drift"][e], "params": r.params[e], "features": gaits[e]["features"]})
+    return {
+        "checkpoint": str(ckpt),
+        "checkpoint_step": int(step),
+        "backend": backend,
+        "episodes": r.num_episodes,
+        "seed": seed,
+        "param_noise": param_noise,
+        "overrides": overrides,
+        "reward_name": config.reward.name,
+        "control_dt": r.dt,
+        "episode_seconds": config.env.episode_seconds,
+        "episode_reward": analysis.summary(s["reward"]),
+        "episode_length": {"mean": float(s["length"].mean()), "min": int(s["length"].min()),
+                           "max": int(s["length"].max()), "mean_seconds": float(s["seconds"].mean()),
+                           "full": r.episode_steps},
+        "falls": int(s["fell"].sum()),
+        "fall_rate": float(s["fell"].mean()),
+        "nonfinite_episodes": int(s["nonfinite"].sum()),
+        "forward_distance_mean": float(s["forward_distance"].mean()),
+        "forward_distance_std": float(s["forward_distance"].std()),
+        "forward_speed_mean": float(s["forward_speed"].mean()),
+        "lateral_drift_mean": float(s["lateral_drift"].mean()),
+        "lateral_deviation_max_mean": float(s["lateral_deviation_max"].mean()),
+        "abs_roll_mean": float(s["abs_roll_mean"].mean()),
+        "abs_pitch_mean": float(s["abs_pitch_mean"].mean()),
+        "abs_yaw_mean": float(s["abs_yaw_mean"].mean()),
+        "torso_height_mean": float(s["height_mean"].mean()),
+        "gait_counts": analysis.gait_counts(labels),
+        "gait_per_episode": labels,
+        "gait_classes": analysis.GAIT_DESCRIPTIONS,
+        "gait_thresholds": dataclasses.asdict(gait_cfg),
+        "torque": torque,
+        "per_episode": per_episode,
+        "plot_episode": plot_episode,
+        "units": {"distance": "m", "speed": "m/s", "angles": "rad", "time": "s", "torque": "N m"},
+        "config": to_dict(config),
+    }
+
+
+def _clean(x):
+    """JSON-safe: numpy to Python, non-finite floats to None."""
+    if isinstance(x, dict):
+        return {str(k): _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    if isinstance(x, (np.bool_, bool)):
+        return bool(x)
+    if isinstance(x, (np.integer, int)):
+        return int(x)
+    if isinstance(x, (np.floating, float)):
+        return float(x) if math.isfinite(float(x)) else None
+    if isinstance(x, np.ndarray):
+        return _clean(x.tolist())
+    return x
+
+
+def print_table(rep: Dict[str, Any]) -> None:
+    er = rep["episode_reward"]
+    legs = rep["torque"]["legs"]
+    cot = rep["torque"]["cost_of_transport"]
+    rows = [
+        ("checkpoint", f"{rep['checkpoint']} (step {rep['checkpoint_step']})"),
+        ("backend / episodes", f"{rep['backend']} / {rep['episodes']} x {rep['episode_seconds']:g} s, "
+                               f"param noise {'on' if rep['param_noise'] else 'off'}"),
+        ("episode reward", f"mean {er['mean']:.2f}  median {er['median']:.2f}  std {er['std']:.2f}  "
+                           f"min {er['min']:.2f}  max {er['max']:.2f}"),
+        ("episode length", f"mean {rep['episode_length']['mean_seconds']:.2f} s, falls {rep['falls']} of {rep['episodes']}"),
+        ("forward", f"distance {rep['forward_distance_mean']:.3f} m, speed {rep['forward_speed_mean']:.3f} m/s"),
+        ("lateral drift", f"{rep['lateral_drift_mean']:.3f} m (max deviation {rep['lateral_deviation_max_mean']:.3f} m)"),
+        ("mean |roll| |pitch| |yaw|", f"{rep['abs_roll_mean']:.3f} {rep['abs_pitch_mean']:.3f} {rep['abs_yaw_mean']:.3f} rad"),
+        ("gait classes", "  ".join(f"{k} {v}" for k, v in rep["gait_counts"].items())),
+        ("torque RMS / peak (N m)", f"right {legs['right']['rms']:.3f} / {legs['right']['peak']:.3f}, "
+                                    f"left {legs['left']['rms']:.3f} / {legs['left']['peak']:.3f}"),
+        ("int tau^2 dt per episode", f"right {legs['right']['torque_energy']:.3f}, left {legs['left']['torque_energy']:.3f} N^2 m^2 s"),
+        ("work int |tau w| dt", f"right {legs['right']['mechanical_work']:.3f}, left {legs['left']['mechanical_work']:.3f} J"),
+        ("cost of transport", "n/a (no episode moved forward)" if cot is None else f"{cot:.2f}"),
+    ]
+    width = max(len(k) for k, _ in rows)
+    for k, v in rows:
+        print(f"  {k:<{width}}  {v}")
+
+
+# ----------------------------------------------------------------------------------------------
+# Figures and video
+# ----------------------------------------------------------------------------------------------
+def make_figures(r: analysis.Rollout, gaits, rewards, run_dir: Path, out: Path, e: int, gait_cfg: GaitConfig):
+    """The PNGs; returns (written paths, {figure: why skipped})."""
+    written, skipped = [], {}
+    log_path = Path(run_dir) / "metrics.jsonl"
+    log = analysis.read_training_log(log_path) if log_path.is_file() else None
+    if log is None or log["episode"].size == 0:
+        why = f"no training episodes in {log_path}" if log is not None else f"no training log at {log_path}"
+        skipped["fig05_training_reward.png"] = skipped["fig06_reward_q0.png"] = why
+    else:
+        written.append(analysis.plot_training_reward(log, out / "fig05_training_reward.png"))
+        written.append(analysis.plot_reward_vs_q0(log, out / "fig06_reward_q0.png"))
+    note = f" ({gaits[e]['class']}, reward {rewards[e]:.2f})"
+    written.append(analysis.plot_joint_torques(r, e, out / "fig07_joint_torques.png", note))
+    written.append(analysis.plot_torque_energy(r, e, out / "fig08_torque_energy.png", note))
+    written.append(analysis.plot_translations(r, e, out / "fig09_translations.png", note))
+    written.append(analysis.plot_orientation(r, e, out / "fig13_orientation.png", note))
+    written.append(analysis.plot_contact_timeline(r, e, gait_cfg, out / "gait_contacts.png", note))
+    written.append(analysis.plot_reward_by_gait(rewards, [g["class"] for g in gaits], out / "fig11_reward_by_gait.png"))
+    return written, skipped
+
+
+def render_video(config: Config, env: BipedEnv, r: analysis.Rollout, e: int, path: Path,
+                 seconds: float, fps: int) -> Tuple[Optional[Path], Optional[str]]:
+    """MP4 of episode e replayed from its recorded states. Returns (path, None) or (None, why)."""
+    if GL_IMPORT_ERROR:
+        return None, f"no OpenGL backend for offscreen rendering: {GL_IMPORT_ERROR}"
+    import imageio.v2 as imageio
+
+    from bipedjax.randomize import PhysicsParams
+
+    model = mujoco.MjModel.from_xml_path(config.env.model_path)
+    params = PhysicsParams(**{k: jnp.asarray(v, jnp.float32) for k, v in r.params[e].items()})
+    for name, value in model_fields(env.nominal, params).items():
+        getattr(model, name)[...] = np.asarray(value)
+    data = mujoco.MjData(model)
+    try:
+        renderer = mujoco.Renderer(model, 480, 640)
+    except Exception as err:  # noqa: BLE001 - mujoco.FatalError, AttributeError, ... from the GL layer
+        return None, (f"no OpenGL backend for offscreen rendering (MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r}): "
+                      f"{type(err).__name__}: {_first_line(err)[:160]}; set MUJOCO_GL=egl or osmesa")
+    stride = max(1, int(round(1.0 / (r.dt * fps))))
+    last = min(int(r.length[e]), int(round(seconds / r.dt)))
+    try:
+        with warnings.catch_warnings():
+            # imageio-ffmpeg starts ffmpeg with fork + exec, which JAX warns about; that is safe.
+            warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called")
+            with imageio.get_writer(path, fps=1.0 / (r.dt * stride), codec="libx264", quality=7,
+                                    macro_block_size=16) as writer:
+                for t in range(0, last + 1, stride):
+                    data.qpos[:] = r.qpos[e, t]
+                    mujoco.mj_forward(model, data)
+                    renderer.update_scene(data, camera="track")
+                    writer.append_data(renderer.render())
+    finally:
+        renderer.close()
+    return path, None
+
+
+# ----------------------------------------------------------------------------------------------
+# Main
+# ----------------------------------------------------------------------------------------------
+def evaluate_run(args: argparse.Namespace, run_dir: Path, out: Path) -> Dict[str, Any]:
+    """Evaluate one run directory into `out`; returns the report."""
+    started = time.time()
+    policy, config = load(run_dir, args.step)
+    step = int(getattr(policy, "step", args.step if args.step is not None else -1))
+    config = resolve_model_path(config, run_dir)
+    gait_cfg = GaitConfig()
+    try:
+        if args.param_noise is not None:
+            config = replace_path(config, "randomize.enabled", args.param_noise == "on")
+        config, gait_cfg, overrides = apply_overrides(config, gait_cfg, args.override)
+        config = config.validate()
+        gait_cfg = gait_cfg.validate()
+    except ConfigError as err:
+        raise EvalError(f"bad evaluation config: {err}") from None
+    env = check_compatible(policy, config, run_dir)
+    param_noise = bool(config.randomize.enabled)
+
+    print(f"evaluating {run_dir} step {step}: {args.episodes} episodes of {config.env.episode_seconds:g} s "
+          f"on {args.backend}, parameter noise {'on' if param_noise else 'off'}"
+          + (f", overrides {overrides}" if overrides else ""))
+    keys = jax.random.split(jax.random.PRNGKey(args.seed), args.episodes)
+    t0 = time.time()
+    if args.backend == "mjx":
+        rollout = rollout_mjx(env, policy, keys)
+    else:
+        rollout = rollout_mujoco(config, env, policy, keys)
+    rollout_seconds = time.time() - t0
+
+    gaits = analysis.classify_rollout(rollout, gait_cfg)
+    torque = analysis.torque_report(rollout)
+    rewards = analysis.episode_stats(rollout)["reward"]
+    e = int(np.argmax(rewards)) if args.plot_episode is None else args.plot_episode
+    if not 0 <= e < rollout.num_episodes:
+        raise EvalError(f"--plot-episode {e} is out of range (0..{rollout.num_episodes - 1})")
+
+    out.mkdir(parents=True, exist_ok=True)
+    report = build_report(rollout, gaits, torque, backend=args.backend, step=step, ckpt=run_dir,
+                          overrides=overrides, config=config, gait_cfg=gait_cfg, param_noise=param_noise,
+                          seed=args.seed, plot_episode=e)
+    figures, skipped = make_figures(rollout, gaits, rewards, getattr(policy, "run_dir", run_dir), out, e, gait_cfg)
+    video, video_note = None, "skipped (--no-video)"
+    if not args.no_video:
+        video, video_note = render_video(config, env, rollout, e, out / "rollout.mp4", args.video_seconds, args.video_fps)
+        if video is None:
+            print(f"video skipped: {video_note}; the rest of the evaluation is complete")
+    report["figures"] = [p.name for p in figures]
+    report["figures_skipped"] = skipped
+    report["video"] = video.name if video else None
+    report["video_note"] = video_note
+    report["rollout_seconds"] = rollout_seconds
+    report["wall_seconds"] = time.time() - started
+    (out / "report.json").write_text(json.dumps(_clean(report), indent=2) + "\n")
+
+    print_table(report)
+    for name, why in skipped.items():
+        print(f"  skipped {name}: {why}")
+    print(f"wrote {out / 'report.json'}, {len(figures)} figures" + (f" and {video.name}" if video else "")
+          + f" to {out}/")
+    return report
+
+
+def seed_run_dirs(ckpt: Path) -> List[Path]:
+    """The per-seed run directories of a --num-seeds K > 1 run (empty for a single run)."""
+    if not ckpt.is_dir() or any(p.is_dir() and p.name.isdigit() for p in ckpt.iterdir()):
+        return []
+    return sorted((p for p in ckpt.glob("seed_*") if p.is_dir() and p.name[5:].isdigit()),
+                  key=lambda p: int(p.name[5:]))
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    args = parse_args(argv)
+    ckpt = args.ckpt
+    out = args.out if args.out is not None else ckpt / "eval"
+    try:
+        if not ckpt.exists():
+            raise EvalError(f"checkpoint directory {ckpt} does not exist")
+        seeds = seed_run_dirs(ckpt)
+        if not seeds:
+            evaluate_run(args, ckpt, out)
+            return 0
+        summary = {}
+        for d in seeds:
+            rep = evaluate_run(args, d, out / d.name)
+            summary[d.name] = {k: rep[k] for k in ("checkpoint_step", "episode_reward", "falls", "forward_distance_mean",
+                                                    "forward_speed_mean", "lateral_drift_mean", "gait_counts")}
+        (out / "report.json").write_text(json.dumps(_clean({"backend": args.backend, "seeds": summary}), indent=2) + "\n")
+        print(f"wrote the per-seed summary {out / 'report.json'}")
+        return 0
+    except EvalError as err:
+        print(f"evaluate.py: error: {err}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,39 @@
+"""Shared fixtures: tiny envs, compiled once per session (XLA compile time dominates on CPU)."""
+
+import os
+
+os.environ.setdefault("JAX_PLATFORMS", "cpu")
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+import jax
+import pytest
+
+from bipedjax import BipedEnv
+from bipedjax.config import Config, EnvConfig
+
+
+class BatchedEnv:
+    """An env with its vmapped, jitted reset and step."""
+
+    def __init__(self, env: BipedEnv):
+        self.env = env
+        self.reset = jax.jit(jax.vmap(env.reset))
+        self.step = jax.jit(jax.vmap(env.step))
+
+
+@pytest.fixture(scope="session")
+def short_env() -> BatchedEnv:
+    """Default physics and noise, 10-step (0.25 s) episodes."""
+    return BatchedEnv(BipedEnv(Config(env=EnvConfig(episode_seconds=0.25))))
+
+
+def with_fields(config, **paths):
+    """A copy of `config` with nested fields replaced: with_fields(cfg, **{"env.fall_height": 0.2})."""
+    from bipedjax.config import replace_path
+
+    for path, value in paths.items():
+        config = replace_path(config, path, value)
+    return config
+
+

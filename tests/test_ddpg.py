@@ -1,0 +1,110 @@
+"""DDPG update: critic regression, actor ascent, soft targets, L2 term, truncation vs termination."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import pytest
+
+from bipedjax.config import AgentConfig
+from bipedjax.ddpg import DDPG
+from bipedjax.replay import Transition
+
+OBS, ACT, N = 29, 6, 32
+CFG = AgentConfig(actor_hidden=(32, 32), critic_hidden=(32, 32), batch_size=N)
+
+
+def _batch(key, done=None):
+    k = jax.random.split(key, 5)
+    return Transition(
+        obs=jax.random.normal(k[0], (N, OBS)), action=jax.random.uniform(k[1], (N, ACT), minval=-1, maxval=1),
+        reward=jax.random.normal(k[2], (N,)), next_obs=jax.random.normal(k[3], (N, OBS)),
+        done=(jax.random.uniform(k[4], (N,)) < 0.3).astype(jnp.float32) if done is None else done)
+
+
+@pytest.fixture(scope="module")
+def learner():
+    return DDPG(CFG, OBS, ACT)
+
+
+@pytest.fixture(scope="module")
+def update(learner):
+    return jax.jit(learner.update)
+
+
+def test_critic_loss_decreases_on_a_fixed_batch(learner):
+    learner = DDPG(dataclasses.replace(CFG, discount=0.0), OBS, ACT)  # target = r: plain regression
+    state = learner.init(jax.random.PRNGKey(0))
+    batch = _batch(jax.random.PRNGKey(1))
+
+    def body(state, _):
+        return learner.update(state, batch)
+
+    _, metrics = jax.jit(lambda s: jax.lax.scan(body, s, None, length=200))(state)
+    losses = np.asarray(metrics["critic_loss"])
+    assert losses[-1] < 0.2 * losses[0]
+    assert np.all(np.isfinite(np.asarray(metrics["actor_loss"])))
+
+
+def test_actor_gradient_ascends_q(learner, update):
+    state = learner.init(jax.random.PRNGKey(2))
+    batch = _batch(jax.random.PRNGKey(3))
+
+    def mean_q(actor_params):
+        return jnp.mean(learner.q_value(state.critic_params, batch.obs, learner.policy(actor_params, batch.obs)))
+
+    grads = jax.grad(lambda p: learner.actor_loss(p, state.critic_params, batch)[0])(state.actor_params)
+    stepped = jax.tree.map(lambda p, g: p - 1e-2 * g, state.actor_params, grads)
+    assert float(mean_q(stepped)) > float(mean_q(state.actor_params))
+    # and the real update (Adam) does too, judged against the updated critic it used
+    new, _ = update(state, batch)
+    q_after = jnp.mean(learner.q_value(new.critic_params, batch.obs, learner.policy(new.actor_params, batch.obs)))
+    q_before = jnp.mean(learner.q_value(new.critic_params, batch.obs, learner.policy(state.actor_params, batch.obs)))
+    assert float(q_after) > float(q_before)
+
+
+def test_soft_target_update(learner, update):
+    state = learner.init(jax.random.PRNGKey(4))
+    # make the targets differ from the online nets first
+    state = state.replace(target_critic_params=jax.tree.map(lambda x: x + 1.0, state.target_critic_params),
+                          target_actor_params=jax.tree.map(lambda x: x - 1.0, state.target_actor_params))
+    new, _ = update(state, _batch(jax.random.PRNGKey(5)))
+    tau = CFG.tau
+    for online, old_t, new_t in ((new.critic_params, state.target_critic_params, new.target_critic_params),
+                                 (new.actor_params, state.target_actor_params, new.target_actor_params)):
+        expected = jax.tree.map(lambda o, t: tau * o + (1 - tau) * t, online, old_t)
+        jax.tree.map(lambda e, n: np.testing.assert_allclose(n, e, rtol=1e-6, atol=1e-7), expected, new_t)
+    assert int(new.updates) == 1
+
+
+def test_truncation_bootstraps_termination_does_not(learner):
+    state = learner.init(jax.random.PRNGKey(6))
+    state = state.replace(target_critic_params=jax.tree.map(lambda x: x + 0.1, state.target_critic_params))
+    batch = _batch(jax.random.PRNGKey(7), done=jnp.zeros(N))  # a time limit: done = 0, next_obs = final obs
+    next_q = learner.q_value(state.target_critic_params, batch.next_obs,
+                             learner.policy(state.target_actor_params, batch.next_obs))
+    assert np.all(np.abs(next_q) > 1e-3)
+    np.testing.assert_allclose(learner.critic_target(state, batch), batch.reward + CFG.discount * next_q, rtol=1e-6)
+    fallen = batch.replace(done=jnp.ones(N))
+    np.testing.assert_allclose(learner.critic_target(state, fallen), batch.reward, rtol=1e-6)
+
+
+def test_l2_is_an_explicit_loss_term(learner):
+    state = learner.init(jax.random.PRNGKey(8))
+    batch = _batch(jax.random.PRNGKey(9))
+    target = learner.critic_target(state, batch)
+    loss, aux = learner.critic_loss(state.critic_params, target, batch)
+    kernels = sum(float(jnp.sum(x**2)) for path, x in jax.tree_util.tree_flatten_with_path(state.critic_params)[0]
+                  if path[-1].key == "kernel")
+    np.testing.assert_allclose(float(loss) - float(aux["critic_loss"]), 0.5 * CFG.critic_l2 * kernels, rtol=1e-4)
+
+
+def test_gradient_clipping_uses_the_global_norm():
+    learner = DDPG(dataclasses.replace(CFG, grad_clip=0.5), OBS, ACT)
+    params = learner.init(jax.random.PRNGKey(10)).critic_params
+    grads = jax.tree.map(lambda x: 1e3 * jnp.ones_like(x), params)
+    _, (clip_state, adam_state) = learner.critic_opt.update(grads, learner.critic_opt.init(params), params)
+    # Adam's first moment after one step is (1 - b1) x the clipped gradient, of global norm 0.5
+    np.testing.assert_allclose(optax.tree.norm(adam_state[0].mu), 0.1 * 0.5, rtol=1e-5)

@@ -1,0 +1,126 @@
+"""Reward terms on hand-made states, and the r1/r2/r3 tables against the printed equations."""
+
+import dataclasses
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from bipedjax import rewards
+from bipedjax.config import Config, ConfigError, RewardConfig
+
+TS, TF, Z0 = 0.025, 20.0, 0.22
+
+
+def quat_from_euler(yaw=0.0, pitch=0.0, roll=0.0):
+    cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
+    cp, sp = np.cos(pitch / 2), np.sin(pitch / 2)
+    cr, sr = np.cos(roll / 2), np.sin(roll / 2)
+    return np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
+
+
+def inputs(x=0.0, y=0.0, z=Z0, euler=(0.0, 0.0, 0.0), v=(0.0, 0.0, 0.0), prev_v=(0.0, 0.0, 0.0),
+           action=np.zeros(6), prev_action=np.zeros(6)):
+    qpos = np.zeros(13)
+    qpos[:3] = x, y, z
+    qpos[3:7] = quat_from_euler(*euler)
+    qvel, prev_qvel = np.zeros(12), np.zeros(12)
+    qvel[:3], prev_qvel[:3] = v, prev_v
+    return rewards.RewardInputs(jnp.asarray(qpos), jnp.asarray(qvel), jnp.asarray(prev_qvel),
+                                jnp.asarray(action), jnp.asarray(prev_action), jnp.asarray(Z0), TS, TF)
+
+
+def terms(**kw):
+    return {k: float(v) for k, v in rewards.compute_terms(inputs(**kw)).items()}
+
+
+def test_standing_still_costs_nothing_but_effort():
+    t = terms(action=np.full(6, 0.5), prev_action=np.full(6, 0.1))
+    for name in ("forward_velocity", "lateral_velocity", "vertical_velocity", "forward_position_sq",
+                 "lateral_position_sq", "height_sq", "height_error", "lateral_velocity_sq",
+                 "vertical_velocity_sq", "pitch_sq", "roll_sq", "yaw_sq", "vertical_accel_abs"):
+        assert t[name] == pytest.approx(0.0, abs=1e-7), name
+    assert t["alive"] == pytest.approx(TS / TF)
+    assert t["torque_effort"] == pytest.approx(6 * 0.25)
+    assert t["prev_action_effort"] == pytest.approx(6 * 0.01)
+
+
+def test_moving_forward_and_sideways():
+    t = terms(x=2.0, y=-0.3, v=(0.5, -0.2, 0.0))
+    assert t["forward_velocity"] == pytest.approx(0.5)
+    assert t["lateral_velocity"] == pytest.approx(-0.2)  # r2's linear v_y keeps its sign
+    assert t["lateral_velocity_sq"] == pytest.approx(0.04)
+    assert t["forward_position_sq"] == pytest.approx(4.0)
+    assert t["lateral_position_sq"] == pytest.approx(0.09)
+
+
+def test_tilted_torso():
+    t = terms(euler=(0.1, 0.3, -0.2))
+    assert t["yaw_sq"] == pytest.approx(0.01, rel=1e-4)
+    assert t["pitch_sq"] == pytest.approx(0.09, rel=1e-4)
+    assert t["roll_sq"] == pytest.approx(0.04, rel=1e-4)
+
+
+def test_falling():
+    t = terms(z=0.11, v=(0.0, 0.0, -1.0), prev_v=(0.0, 0.0, -0.5))
+    assert t["vertical_velocity"] == pytest.approx(-1.0)
+    assert t["vertical_velocity_sq"] == pytest.approx(1.0)
+    assert t["height_sq"] == pytest.approx(0.25, rel=1e-5)  # zhat = 0.11/0.22 - 1 = -0.5
+    assert t["height_error"] == pytest.approx(0.5, rel=1e-5)
+    assert t["vertical_accel_abs"] == pytest.approx(0.5 / TS, rel=1e-5)
+
+
+STATE = dict(x=0.4, y=0.1, z=0.2, euler=(0.05, -0.1, 0.2), v=(0.3, 0.1, -0.2), prev_v=(0.3, 0.1, 0.1),
+             action=np.linspace(-1, 1, 6), prev_action=np.full(6, 0.3))
+
+
+def total(cfg):
+    t = rewards.compute_terms(inputs(**STATE))
+    return float(rewards.total_reward(t, rewards.reward_scales(cfg)))
+
+
+def test_r1_is_eq10():
+    x, y, z = STATE["x"], STATE["y"], STATE["z"]
+    vx = STATE["v"][0]
+    zhat = z / Z0 - 1
+    expected = vx - 3 * y**2 - 50 * zhat**2 + 25 * TS / TF - 0.02 * np.sum(STATE["prev_action"] ** 2)
+    assert total(RewardConfig(name="r1")) == pytest.approx(expected, rel=1e-5)
+
+
+def test_r2_is_eq11():
+    c = RewardConfig(name="r2", k1=1.1, k2=0.2, k3=0.3, k4=0.4, k5=0.5, k6=0.6, k7=0.7, k8=0.8, k9=0.9)
+    x, y, z = STATE["x"], STATE["y"], STATE["z"]
+    vx, vy, vz = STATE["v"]
+    zhat = z / Z0 - 1
+    expected = (c.k1 * vx - c.k2 * vy - c.k3 * vz - c.k4 * x**2 - c.k5 * y**2 - c.k6 * zhat**2
+                + c.k7 * TS / TF - c.k8 * np.sum(STATE["prev_action"] ** 2) - c.k9 * abs((z - Z0) / Z0))
+    assert total(c) == pytest.approx(expected, rel=1e-5)
+
+
+def test_r3_is_eq12():
+    c = RewardConfig(name="r3", b1=1.1, b2=0.2, b3=0.3, b4=0.4, b5=0.5, b6=0.6, b7=0.7, b8=0.8, b9=0.9)
+    yaw, pitch, roll = STATE["euler"]
+    vx, vy, vz = STATE["v"]
+    zddot = (vz - STATE["prev_v"][2]) / TS
+    expected = (c.b1 * vx - c.b2 * vy**2 - c.b3 * vz**2 - c.b4 * (c.b5 * pitch**2 + c.b6 * roll**2 + c.b7 * yaw**2)
+                - c.b8 * abs(zddot) - c.b9 * np.sum(STATE["action"] ** 2))
+    assert total(c) == pytest.approx(expected, rel=1e-4)
+
+
+def test_extra_scales_add_and_turn_off_terms():
+    base = RewardConfig(name="r3")
+    with_alive = dataclasses.replace(base, extra_scales={"alive": 10.0})
+    assert total(with_alive) == pytest.approx(total(base) + 10.0 * TS / TF, rel=1e-5)
+    without_v = dataclasses.replace(base, extra_scales={"forward_velocity": 0.0})
+    assert total(without_v) == pytest.approx(total(base) - STATE["v"][0], rel=1e-5)
+    assert rewards.reward_scales(without_v)["forward_velocity"] == 0.0  # still in the table
+
+
+def test_unknown_reward_and_term_are_refused():
+    with pytest.raises(ConfigError, match="unknown reward 'r9'"):
+        Config(reward=RewardConfig(name="r9")).validate()
+    with pytest.raises(ConfigError, match="unknown reward term 'speed'"):
+        Config(reward=RewardConfig(extra_scales={"speed": 1.0})).validate()
+    with pytest.raises(ConfigError, match="reward.b8 must be a finite number"):
+        Config(reward=RewardConfig(b8=float("nan"))).validate()

@@ -1,0 +1,110 @@
+"""The training loop: logs, no recompiles, determinism, truncation bookkeeping, seed vmap."""
+
+import json
+
+import jax
+import numpy as np
+import pytest
+
+from bipedjax import trainer
+from bipedjax.config import replace_path
+from bipedjax.rewards import TERM_NAMES
+from trainer_tiny import CHUNK, CHUNK_STEPS, NUM_ENVS, tiny_config
+
+
+@pytest.fixture(scope="module")
+def first_run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("run")
+    config = replace_path(tiny_config(root, chunks=3), "train.tensorboard", True)
+    return config, trainer.run(config, verbose=False)
+
+
+def _read(path):
+    return [json.loads(line) for line in path.read_text().splitlines()]
+
+
+def test_run_writes_logs_per_seed(first_run):
+    config, result = first_run
+    root = config.train.ckpt_dir
+    assert result.steps == 3 * CHUNK_STEPS
+    for k in range(2):
+        run_dir = trainer.run_dirs(config)[k]
+        assert str(run_dir).endswith(f"seed_{k}")
+        assert any((run_dir / "tb").iterdir())
+        lines = _read(run_dir / "metrics.jsonl")
+        assert lines[0]["kind"] == "start" and lines[0]["replay_bytes"] == 64 * 264
+        episodes = [r for r in lines if r["kind"] == "episode"]
+        logs = [r for r in lines if r["kind"] == "log"]
+        assert [r["step"] for r in logs] == [CHUNK_STEPS, 2 * CHUNK_STEPS, 3 * CHUNK_STEPS]
+        # 10-step episodes in 2 envs over 15 iterations: at least 2 end (all by the time limit or a fall)
+        assert len(episodes) >= 2 and [r["episode"] for r in episodes] == list(range(1, len(episodes) + 1))
+        rewards = [r["reward"] for r in episodes]
+        for i, r in enumerate(episodes):
+            assert set(r) >= {"step", "env", "reward", "average_reward", "q0", "length", "terminated"}
+            np.testing.assert_allclose(r["average_reward"], np.mean(rewards[max(0, i - 249): i + 1]), rtol=1e-6)
+            assert r["length"] <= 10 and (r["terminated"] or r["length"] == 10)
+        last = logs[-1]
+        for key in ("average_reward", "losses/critic", "losses/actor", "q_mean", "target_mean",
+                    "noise_sigma", "env/nonfinite_resets", "sps/agent", "sps/physics", "sps/updates", "sys/rss_mb"):
+            assert key in last and last[key] is not None, key
+        for key in ("episode_reward", "q0", "episode_length"):  # null in an interval where no episode ended
+            assert key in last and any(r[key] is not None for r in logs), key
+        assert all(f"reward/{t}" in last for t in TERM_NAMES)
+        assert last["sps/physics"] == pytest.approx(5 * last["sps/agent"])
+    assert result.records[0][-1]["step"] == 3 * CHUNK_STEPS and root
+
+
+def test_no_recompiles_after_the_first_chunk(first_run):
+    config, result = first_run
+    fns = result.fns
+    assert fns.chunk._cache_size() == 1
+    state = fns.init(trainer.seed_keys(config))
+    for _ in range(2):  # fresh carries and returned carries alike
+        state, _ = fns.chunk(state)
+    assert fns.chunk._cache_size() == 1
+    # a second run (other seed, other dir) reuses the compiled program
+    assert trainer.get_train(replace_path(config, "train.seed", 5)) is fns
+
+
+def test_same_seed_same_parameters(first_run, tmp_path):
+    config, result = first_run
+    again = trainer.run(replace_path(replace_path(config, "train.ckpt_dir", str(tmp_path)), "train.tensorboard", False),
+                        verbose=False)
+    leaves = jax.tree.leaves(result.state.agent), jax.tree.leaves(again.state.agent)
+    assert all(np.array_equal(a, b) for a, b in zip(*leaves))
+    # the two seeds of one run are different agents
+    actor = again.state.agent.actor_params
+    assert not np.array_equal(jax.tree.leaves(actor)[0][0], jax.tree.leaves(actor)[0][1])
+
+
+def test_transitions_store_final_obs_and_termination_only(first_run):
+    config, result = first_run
+    fns = result.fns
+    state = fns.init(trainer.seed_keys(config))
+    state, m1 = fns.chunk(state)
+    state, m2 = fns.chunk(state)  # 10 iterations: every env's first episode ends at iteration 9 at the latest
+    finished = np.concatenate([m1.finished, m2.finished])[:, 0]  # (10, num_envs), seed 0
+    terminated = np.concatenate([m1.terminated, m2.terminated])[:, 0]
+    data = jax.tree.map(lambda x: np.asarray(x[0]), state.replay.data)
+    row = lambda it, env: it * NUM_ENVS + env  # noqa: E731  (capacity 64 > 20 rows: no wrap yet)
+    reset_obs = np.asarray(state.env_state.obs[0])
+    assert finished.any()
+    for it in range(2 * CHUNK):
+        for env in range(NUM_ENVS):
+            r = row(it, env)
+            assert data.done[r] == float(terminated[it, env])
+            if it + 1 < 2 * CHUNK:
+                continues = np.array_equal(data.next_obs[r], data.obs[row(it + 1, env)])
+                assert continues != finished[it, env]  # next_obs is the true last obs, not the reset obs
+            elif finished[it, env]:
+                assert not np.array_equal(data.next_obs[r], reset_obs[env])
+    # truncated episodes (length 10) are stored with done = 0: bootstrapped
+    assert np.all(data.done[[row(it, e) for it, e in zip(*np.nonzero(finished & ~terminated))]] == 0)
+
+
+def test_warmup_then_learning(first_run):
+    _, result = first_run
+    records = result.records[0]
+    assert records[0]["learning"] and records[-1]["sps/updates"] > 0
+    # warm-up = 8 transitions: the first 4 iterations act randomly without updates
+    assert int(result.state.agent.updates[0]) > 0
