@@ -5,6 +5,7 @@ plots and a video.
     python evaluate.py ckpt/ --step 1024000 --episodes 50 --param-noise off
     python evaluate.py ckpt/ --backend mujoco     # the same policy in MuJoCo's C engine
     python evaluate.py ckpt/ --override randomize.friction_std=0.3 --override env.episode_seconds=10
+    python evaluate.py ckpt/ --override physics.friction=0.5   # half the friction: unseen conditions
 
 It loads the checkpoint and the run's config (`bipedjax.load_policy`), runs deterministic
 episodes of the full length Tf (batched on MJX, or one by one in the Gymnasium C-engine env
@@ -24,6 +25,26 @@ episodes of the full length Tf (batched on MJX, or one by one in the Gymnasium C
 The per-episode figures and the video show the episode with the highest reward unless
 `--plot-episode` picks one. Episode i of an evaluation uses the i-th of `--episodes` keys split
 from `--seed`, on both backends, so it meets the same physics parameters and initial pose.
+
+report.json (units: m, s, rad, N m, J; non-finite numbers are written as null):
+  checkpoint, checkpoint_step, backend ("mjx" | "mujoco"), episodes, seed, param_noise,
+  overrides {key: value}, reward_name, control_dt, episode_seconds,
+  episode_reward {mean, median, std, min, max}    sums of the per-step reward, as the paper's
+  episode_length {mean, min, max (steps), mean_seconds, full (steps of Tf)}
+  falls, fall_rate                                  terminations before Tf (falls, strays, tips,
+                                                    blow-ups); nonfinite_episodes: the blow-ups
+  forward_distance_mean, forward_distance_std, forward_speed_mean (distance / duration),
+  lateral_drift_mean (|y_end - y_start|), lateral_deviation_max_mean (max |y - y_start|),
+  abs_roll_mean, abs_pitch_mean, abs_yaw_mean, torso_height_mean
+  gait_counts {res1, res2, res3, res4, other}, gait_per_episode [class, ...], gait_classes
+  (descriptions), gait_thresholds (bipedjax.config.GaitConfig; the rule: bipedjax.analysis)
+  torque {joints {right_ankle ...: {rms, peak}}, legs {right, left: {rms, peak, torque_energy,
+          torque_energy_per_second, mechanical_work, mechanical_power_mean}}, cost_of_transport
+          (null when no episode moved forward 5 cm), units, definitions}
+  per_episode [{episode, class, reason, reward, length, seconds, fell, forward_distance,
+                forward_speed, lateral_drift, params (physics factors), features (gait rule)}]
+  plot_episode, figures, figures_skipped, video, video_note, rollout_seconds, wall_seconds,
+  config (the evaluated Config)
 
 A run trained with --num-seeds K > 1 has one run directory per seed (`ckpt/seed_<k>/`);
 `evaluate.py ckpt/` then evaluates each seed into `<out>/seed_<k>/` and writes a summary
@@ -47,7 +68,6 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 # Headless default: MuJoCo's offscreen rendering through EGL unless the user chose a backend.
 if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
     os.environ["MUJOCO_GL"] = "egl"
-os.environ.setdefault("JAX_PLATFORMS", "cpu")  # set JAX_PLATFORMS=cuda to evaluate on a GPU
 
 
 def _import_mujoco() -> Optional[str]:
@@ -82,6 +102,7 @@ from bipedjax import analysis  # noqa: E402
 from bipedjax.checkpoint import CheckpointError, load_policy  # noqa: E402
 from bipedjax.config import DEFAULT_MODEL_PATH, Config, ConfigError, GaitConfig, replace_path, to_dict  # noqa: E402
 from bipedjax.env import BipedEnv  # noqa: E402
+from bipedjax.gym import scale_params  # noqa: E402
 from bipedjax.randomize import model_fields  # noqa: E402
 
 
@@ -104,8 +125,10 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
                    help="parameter-space noise on the physics: on (the run's noise kinds and scales), "
                         "off (the nominal robot); default: as in training")
     p.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
-                   help="change a config field for the evaluation, e.g. randomize.friction_std=0.3, "
-                        "env.episode_seconds=10, or a gait threshold gait.max_froude=0.2 (repeatable)")
+                   help="change a config field for the evaluation (randomize.friction_std=0.3, "
+                        "env.episode_seconds=10), a gait threshold (gait.max_froude=0.2), or scale the "
+                        "physics: physics.friction=0.5 multiplies every episode's friction by 0.5 (kinds: "
+                        "friction, contact_stiffness, contact_damping, mass); repeatable")
     p.add_argument("--backend", choices=("mjx", "mujoco"), default="mjx",
                    help="mjx: batched on MJX (default); mujoco: MuJoCo's C engine via the Gymnasium env")
     p.add_argument("--out", type=Path, default=None, help="output directory (default: <ckpt>/eval/)")
@@ -165,18 +188,34 @@ def _get_path(config: Any, path: str) -> Any:
 
 
 def apply_overrides(config: Config, gait: GaitConfig, items: Sequence[str]):
-    """(config, gait config, {key: value}) with the --override items applied and validated."""
-    applied = {}
+    """(config, gait config, physics scales, {key: value}) with the --override items applied.
+
+    KEY is a config field (env.*, reward.*, randomize.*, ...), a gait threshold (gait.*), or
+    physics.<kind> for a factor on every episode's drawn physics parameter of that kind (kinds:
+    bipedjax.gym.SCALABLE_PARAMS; physics.friction=0.5 halves the friction).
+    """
+    from bipedjax.gym import SCALABLE_PARAMS
+
+    applied, scale = {}, {}
     for item in items:
         key, text = parse_override(item)
-        if key.startswith("gait."):
+        if key.startswith("physics."):
+            kind = key[len("physics."):]
+            if kind not in SCALABLE_PARAMS:
+                raise EvalError(f"--override {key}: unknown physics parameter; choose physics.<kind> with kind in "
+                                + ", ".join(SCALABLE_PARAMS))
+            value = _convert(key, 1.0, text)
+            if not (math.isfinite(value) and value > 0):
+                raise EvalError(f"--override {key}={text}: the factor must be a number > 0")
+            scale[kind] = value
+        elif key.startswith("gait."):
             value = _convert(key, _get_path(gait, key[5:]), text)
             gait = replace_path(gait, key[5:], value)
         else:
             value = _convert(key, _get_path(config, key), text)
             config = replace_path(config, key, value)
         applied[key] = value
-    return config, gait, applied
+    return config, gait, scale, applied
 
 
 # ----------------------------------------------------------------------------------------------
@@ -252,8 +291,9 @@ def _params_dicts(params, episodes: int) -> List[Dict[str, float]]:
     return [{k: float(np.asarray(getattr(params, k))[e]) for k in names} for e in range(episodes)]
 
 
-def rollout_mjx(env: BipedEnv, policy, keys: jax.Array) -> analysis.Rollout:
-    """All episodes at once: a jitted scan of the vmapped env over the full episode length."""
+def rollout_mjx(env: BipedEnv, policy, keys: jax.Array, param_scale: Dict[str, float]) -> analysis.Rollout:
+    """All episodes at once: the vmapped env in a jitted loop that records every step and stops
+    when every episode has ended (or at the full length)."""
     steps = env.episode_steps
     joints = env.layout.joint_qvel
     feet = env.nominal.foot_geoms
@@ -261,31 +301,44 @@ def rollout_mjx(env: BipedEnv, policy, keys: jax.Array) -> analysis.Rollout:
     params = getattr(policy, "params", None)
     act = (lambda p, obs: apply(p, obs)) if apply is not None else (lambda p, obs: policy(obs))
 
+    def record_of(state):
+        d = state.pipeline_state
+        return {
+            "qpos": d.qpos, "qvel": d.qvel, "torque": d.qfrc_actuator[:, joints],  # (E, ...)
+            "reward": state.reward, "terminated": state.done, "truncated": state.truncation,
+            "nonfinite": state.metrics["env/nonfinite_resets"],
+            "foot_pos": d.geom_xpos[:, feet], "foot_mat": d.geom_xmat[:, feet].reshape(-1, 2, 9),
+        }
+
     def run(actor_params, keys):
         first = jax.vmap(env.reset)(keys)
+        first = first.replace(info={**first.info, "params": scale_params(first.info["params"], param_scale)})
+        shapes = jax.eval_shape(record_of, first)
+        records = jax.tree.map(lambda x: jnp.zeros((steps,) + x.shape, x.dtype), shapes)  # (T, E, ...)
 
-        def step_and_record(state, _):
-            action = act(actor_params, state.obs)  # (E, 6)
-            state = jax.vmap(env.step)(state, action)
-            d = state.pipeline_state
-            record = {
-                "qpos": d.qpos, "qvel": d.qvel, "torque": d.qfrc_actuator[:, joints],
-                "reward": state.reward, "terminated": state.done, "truncated": state.truncation,
-                "nonfinite": state.metrics["env/nonfinite_resets"],
-                "foot_pos": d.geom_xpos[:, feet], "foot_mat": d.geom_xmat[:, feet].reshape(-1, 2, 9),
-            }
-            return state, record
+        def running(carry):
+            t, _, ended, _ = carry
+            return (t < steps) & ~jnp.all(ended)
 
-        _, records = jax.lax.scan(step_and_record, first, None, length=steps)
+        def step_and_record(carry):
+            t, state, ended, records = carry
+            state = jax.vmap(env.step)(state, act(actor_params, state.obs))
+            records = jax.tree.map(lambda buf, x: buf.at[t].set(x), records, record_of(state))
+            ended = ended | (state.done > 0) | (state.truncation > 0)
+            return t + 1, state, ended, records
+
+        carry = (jnp.zeros((), jnp.int32), first, jnp.zeros(keys.shape[0], bool), records)
+        records = jax.lax.while_loop(running, step_and_record, carry)[3]
         return first.pipeline_state.qpos, first.pipeline_state.qvel, first.info["params"], records
 
     qpos0, qvel0, ep_params, rec = jax.device_get(jax.jit(run)(params, keys))
-    rec = {k: np.swapaxes(np.asarray(v), 0, 1) for k, v in rec.items()}  # (E, T, ...)
+    rec = {k: np.swapaxes(np.asarray(v), 0, 1) for k, v in rec.items()}  # (E, T, ...); unwritten steps 0
     episodes = keys.shape[0]
     return _make_rollout(env, qpos0, qvel0, rec, _params_dicts(ep_params, episodes))
 
 
-def rollout_mujoco(config: Config, env: BipedEnv, policy, keys: jax.Array) -> analysis.Rollout:
+def rollout_mujoco(config: Config, env: BipedEnv, policy, keys: jax.Array,
+                   param_scale: Dict[str, float]) -> analysis.Rollout:
     """One episode at a time in the Gymnasium C-engine env, with the same keys as on MJX."""
     from bipedjax.gym import BipedGymEnv
 
@@ -297,7 +350,7 @@ def rollout_mujoco(config: Config, env: BipedEnv, policy, keys: jax.Array) -> an
     recs = {k: [] for k in names}
     qpos0, qvel0, params = [], [], []
     for key in keys:
-        obs, info = gym_env.reset(options={"key": key})
+        obs, info = gym_env.reset(options={"key": key, "param_scale": param_scale})
         d = gym_env.data
         qpos0.append(d.qpos.copy())
         qvel0.append(d.qvel.copy())
@@ -407,24 +460,30 @@ def _clean(x):
 
 
 def print_table(rep: Dict[str, Any]) -> None:
-    er = rep["episode_reward"]
-    legs = rep["torque"]["legs"]
-    cot = rep["torque"]["cost_of_transport"]
+    """The report's main numbers, one line each."""
+    er, legs, cot = rep["episode_reward"], rep["torque"]["legs"], rep["torque"]["cost_of_transport"]
+
+    def per_leg(field, unit):
+        return f"right {legs['right'][field]:.3f}, left {legs['left'][field]:.3f} {unit}"
+
     rows = [
         ("checkpoint", f"{rep['checkpoint']} (step {rep['checkpoint_step']})"),
         ("backend / episodes", f"{rep['backend']} / {rep['episodes']} x {rep['episode_seconds']:g} s, "
                                f"param noise {'on' if rep['param_noise'] else 'off'}"),
         ("episode reward", f"mean {er['mean']:.2f}  median {er['median']:.2f}  std {er['std']:.2f}  "
                            f"min {er['min']:.2f}  max {er['max']:.2f}"),
-        ("episode length", f"mean {rep['episode_length']['mean_seconds']:.2f} s, falls {rep['falls']} of {rep['episodes']}"),
+        ("episode length", f"mean {rep['episode_length']['mean_seconds']:.2f} s, "
+                           f"falls {rep['falls']} of {rep['episodes']}"),
         ("forward", f"distance {rep['forward_distance_mean']:.3f} m, speed {rep['forward_speed_mean']:.3f} m/s"),
-        ("lateral drift", f"{rep['lateral_drift_mean']:.3f} m (max deviation {rep['lateral_deviation_max_mean']:.3f} m)"),
-        ("mean |roll| |pitch| |yaw|", f"{rep['abs_roll_mean']:.3f} {rep['abs_pitch_mean']:.3f} {rep['abs_yaw_mean']:.3f} rad"),
+        ("lateral drift", f"{rep['lateral_drift_mean']:.3f} m "
+                          f"(max deviation {rep['lateral_deviation_max_mean']:.3f} m)"),
+        ("mean |roll| |pitch| |yaw|",
+         f"{rep['abs_roll_mean']:.3f} {rep['abs_pitch_mean']:.3f} {rep['abs_yaw_mean']:.3f} rad"),
         ("gait classes", "  ".join(f"{k} {v}" for k, v in rep["gait_counts"].items())),
-        ("torque RMS / peak (N m)", f"right {legs['right']['rms']:.3f} / {legs['right']['peak']:.3f}, "
-                                    f"left {legs['left']['rms']:.3f} / {legs['left']['peak']:.3f}"),
-        ("int tau^2 dt per episode", f"right {legs['right']['torque_energy']:.3f}, left {legs['left']['torque_energy']:.3f} N^2 m^2 s"),
-        ("work int |tau w| dt", f"right {legs['right']['mechanical_work']:.3f}, left {legs['left']['mechanical_work']:.3f} J"),
+        ("torque RMS", per_leg("rms", "N m")),
+        ("torque peak", per_leg("peak", "N m")),
+        ("int tau^2 dt per episode", per_leg("torque_energy", "N^2 m^2 s")),
+        ("work int |tau w| dt", per_leg("mechanical_work", "J per episode")),
         ("cost of transport", "n/a (no episode moved forward)" if cot is None else f"{cot:.2f}"),
     ]
     width = max(len(k) for k, _ in rows)
@@ -452,7 +511,8 @@ def make_figures(r: analysis.Rollout, gaits, rewards, run_dir: Path, out: Path, 
     written.append(analysis.plot_translations(r, e, out / "fig09_translations.png", note))
     written.append(analysis.plot_orientation(r, e, out / "fig13_orientation.png", note))
     written.append(analysis.plot_contact_timeline(r, e, gait_cfg, out / "gait_contacts.png", note))
-    written.append(analysis.plot_reward_by_gait(rewards, [g["class"] for g in gaits], out / "fig11_reward_by_gait.png"))
+    labels = [g["class"] for g in gaits]
+    written.append(analysis.plot_reward_by_gait(rewards, labels, out / "fig11_reward_by_gait.png"))
     return written, skipped
 
 
@@ -477,6 +537,7 @@ def render_video(config: Config, env: BipedEnv, r: analysis.Rollout, e: int, pat
                       f"{type(err).__name__}: {_first_line(err)[:160]}; set MUJOCO_GL=egl or osmesa")
     stride = max(1, int(round(1.0 / (r.dt * fps))))
     last = min(int(r.length[e]), int(round(seconds / r.dt)))
+    print(f"rendering {last // stride + 1} frames of episode {e} to {path} ...", flush=True)
     try:
         with warnings.catch_warnings():
             # imageio-ffmpeg starts ffmpeg with fork + exec, which JAX warns about; that is safe.
@@ -501,13 +562,12 @@ def evaluate_run(args: argparse.Namespace, run_dir: Path, out: Path) -> Dict[str
     started = time.time()
     policy, config = load(run_dir, args.step)
     step = int(getattr(policy, "step", args.step if args.step is not None else -1))
-    config = resolve_model_path(config, run_dir)
     gait_cfg = GaitConfig()
     try:
         if args.param_noise is not None:
             config = replace_path(config, "randomize.enabled", args.param_noise == "on")
-        config, gait_cfg, overrides = apply_overrides(config, gait_cfg, args.override)
-        config = config.validate()
+        config, gait_cfg, param_scale, overrides = apply_overrides(config, gait_cfg, args.override)
+        config = resolve_model_path(config, run_dir).validate()
         gait_cfg = gait_cfg.validate()
     except ConfigError as err:
         raise EvalError(f"bad evaluation config: {err}") from None
@@ -520,9 +580,9 @@ def evaluate_run(args: argparse.Namespace, run_dir: Path, out: Path) -> Dict[str
     keys = jax.random.split(jax.random.PRNGKey(args.seed), args.episodes)
     t0 = time.time()
     if args.backend == "mjx":
-        rollout = rollout_mjx(env, policy, keys)
+        rollout = rollout_mjx(env, policy, keys, param_scale)
     else:
-        rollout = rollout_mujoco(config, env, policy, keys)
+        rollout = rollout_mujoco(config, env, policy, keys, param_scale)
     rollout_seconds = time.time() - t0
 
     gaits = analysis.classify_rollout(rollout, gait_cfg)
@@ -539,9 +599,10 @@ def evaluate_run(args: argparse.Namespace, run_dir: Path, out: Path) -> Dict[str
     figures, skipped = make_figures(rollout, gaits, rewards, getattr(policy, "run_dir", run_dir), out, e, gait_cfg)
     video, video_note = None, "skipped (--no-video)"
     if not args.no_video:
-        video, video_note = render_video(config, env, rollout, e, out / "rollout.mp4", args.video_seconds, args.video_fps)
+        video, video_note = render_video(config, env, rollout, e, out / "rollout.mp4", args.video_seconds,
+                                         args.video_fps)
         if video is None:
-            print(f"video skipped: {video_note}; the rest of the evaluation is complete")
+            print(f"video skipped: {video_note}; the evaluation goes on without it")
     report["figures"] = [p.name for p in figures]
     report["figures_skipped"] = skipped
     report["video"] = video.name if video else None
@@ -556,6 +617,11 @@ def evaluate_run(args: argparse.Namespace, run_dir: Path, out: Path) -> Dict[str
     print(f"wrote {out / 'report.json'}, {len(figures)} figures" + (f" and {video.name}" if video else "")
           + f" to {out}/")
     return report
+
+
+SEED_SUMMARY = ("checkpoint_step", "episode_reward", "falls", "forward_distance_mean", "forward_speed_mean",
+                "lateral_drift_mean", "gait_counts")
+"""The fields of each seed's report that the summary report.json of a per-seed run repeats."""
 
 
 def seed_run_dirs(ckpt: Path) -> List[Path]:
@@ -580,9 +646,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         summary = {}
         for d in seeds:
             rep = evaluate_run(args, d, out / d.name)
-            summary[d.name] = {k: rep[k] for k in ("checkpoint_step", "episode_reward", "falls", "forward_distance_mean",
-                                                    "forward_speed_mean", "lateral_drift_mean", "gait_counts")}
-        (out / "report.json").write_text(json.dumps(_clean({"backend": args.backend, "seeds": summary}), indent=2) + "\n")
+            summary[d.name] = {k: rep[k] for k in SEED_SUMMARY}
+        summary_report = {"backend": args.backend, "episodes": args.episodes, "seeds": summary}
+        (out / "report.json").write_text(json.dumps(_clean(summary_report), indent=2) + "\n")
         print(f"wrote the per-seed summary {out / 'report.json'}")
         return 0
     except EvalError as err:

@@ -9,10 +9,12 @@
 Training and learner options are flat (--num-envs, --total-steps, --seed, --num-seeds,
 --ckpt-dir, --resume, --save-replay, --noise, --sigma, --actor-lr, --batch-size, ...); the env,
 reward and parameter-noise options are nested (--env.episode-seconds, --reward.name,
---randomize.friction-std, ...). --reward NAME is short for --reward.name NAME.
+--randomize.friction-std, ...). --reward NAME is short for --reward.name NAME, and the dotted
+names of the flat options work too (--train.num-envs = --num-envs).
 --total-steps counts agent steps summed over all envs. With --resume DIR the saved run's config
 is the default for every option; only total_steps, the log/checkpoint intervals, max_to_keep,
-progress, tensorboard and save_replay may differ, and new checkpoints go to DIR. Bad values are
+progress, tensorboard and save_replay may differ, and new checkpoints and logs go to DIR (or to
+--ckpt-dir, when given). Bad values are
 refused before anything compiles, with a one-line message and exit code 2.
 """
 
@@ -25,6 +27,8 @@ from typing import List, Optional
 
 ALIASES = {"--reward": "--reward.name"}
 """Flat names for nested options."""
+FLAT_GROUPS = ("train", "agent", "exploration")
+"""Config groups whose options are flat; their dotted names (--train.num-envs) are accepted too."""
 
 
 class UsageError(Exception):
@@ -35,7 +39,11 @@ def _expand_aliases(argv: List[str]) -> List[str]:
     out = []
     for arg in argv:
         name, eq, value = arg.partition("=")
-        out.append(ALIASES[name] + eq + value if name in ALIASES else arg)
+        for group in FLAT_GROUPS:
+            if name.startswith(f"--{group}."):
+                name = "--" + name[len(group) + 3:]
+        name = ALIASES.get(name, name)
+        out.append(name + eq + value if arg.startswith("--") else arg)
     return out
 
 
@@ -64,7 +72,10 @@ def _one_line(panel: str) -> str:
                 break
             continue
         message.append(line)
-    return f"{title.lower()}: {' '.join(message)}" if message else title.lower()
+    text = " ".join(message)
+    if not text:
+        return title.lower()
+    return text if text.lower().startswith(title.lower()) else f"{title.lower()}: {text}"
 
 
 def parse_config(argv: List[str]):

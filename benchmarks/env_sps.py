@@ -237,11 +237,14 @@ def measure_batch(env: bipedjax.BipedEnv, num_envs: int, steps_per_call: int, re
         row[f"{_key(name)}_physics_sps"] = sps
         row[f"{_key(name)}_agent_sps"] = sps / substeps
         row[f"{_key(name)}_spread"] = common.spread(secs)
+        row[f"{_key(name)}_seconds"] = [round(x, 6) for x in secs]
     if lines.bare_mjx and lines.env:
         # The cost of everything the env adds, as a ratio of times; also per interleaved round.
         row["env_over_bare_time"] = common.median(seconds["env"]) / common.median(seconds["bare_mjx"])
         row["env_over_bare_time_paired"] = common.median(
             [e / b for e, b in zip(seconds["env"], seconds["bare_mjx"])])
+        # fastest rounds: the least disturbed by other jobs on a shared machine
+        row["env_over_bare_time_min"] = min(seconds["env"]) / min(seconds["bare_mjx"])
         row["env_over_bare_sps"] = row["env_physics_sps"] / row["bare_mjx_physics_sps"]
     if lines.mujoco_c:
         for name in ("bare_mjx", "env", "mj_step"):
@@ -420,7 +423,8 @@ def verdict(rows: Sequence[Dict[str, object]], target: float = 1.10) -> List[str
         if "env_over_bare_time" in r:
             t = r["env_over_bare_time"]
             out.append(f"num_envs {r['num_envs']}: env step takes {t:.3f}x the time of bare mjx.step "
-                       f"(paired {r['env_over_bare_time_paired']:.3f}x): target <= {target:.2f}x "
+                       f"(paired rounds {r['env_over_bare_time_paired']:.3f}x, fastest rounds "
+                       f"{r['env_over_bare_time_min']:.3f}x): target <= {target:.2f}x "
                        f"{'holds' if t <= target else 'MISSED'}")
     return out
 

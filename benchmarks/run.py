@@ -74,7 +74,8 @@ def run_physics(env: bipedjax.BipedEnv, num_envs: Sequence[int], steps: int, rep
 # ---------------------------------------------------------------------------------------------
 # compile
 # ---------------------------------------------------------------------------------------------
-def run_compile(env: bipedjax.BipedEnv, num_envs: int, repeats: int, training_config=None) -> Dict[str, Any]:
+def run_compile(env: bipedjax.BipedEnv, num_envs: int, repeats: int, training_config=None,
+                with_training: bool = True) -> Dict[str, Any]:
     """Seconds to trace + compile the env step (a fresh `jax.jit` each time) and the training chunk."""
     states = env_sps.standing_states(env, num_envs)
     actions = env_sps.random_actions(num_envs, 1)[0]
@@ -84,9 +85,9 @@ def run_compile(env: bipedjax.BipedEnv, num_envs: int, repeats: int, training_co
         env_s.append(s)
     out: Dict[str, Any] = {"num_envs": num_envs, "repeats": repeats, "env_step_s": common.median(env_s),
                            "env_step_s_all": env_s}
-    trainer = _import_optional("bipedjax.trainer")
+    trainer = _import_optional("bipedjax.trainer") if with_training else None
     if trainer is None:
-        out["training_chunk"] = "skipped: bipedjax.trainer is not there"
+        out["training_chunk"] = "skipped: " + ("bipedjax.trainer is not there" if with_training else "not asked for")
         return out
     try:
         cfg = training_config if training_config is not None else default_training_config(quick=False)
@@ -103,6 +104,18 @@ def run_compile(env: bipedjax.BipedEnv, num_envs: int, repeats: int, training_co
         out["training_chunk"] = f"failed: {type(err).__name__}: {err}"
         common.log(traceback.format_exc())
     return out
+
+
+def quick_compile(result: Dict[str, Any]) -> Dict[str, Any]:
+    """--quick: compile figures measured by the other parts instead of compiling again."""
+    rows = result.get("physics")
+    if not isinstance(rows, list):
+        return run_compile(bipedjax.BipedEnv(), 16, 1, with_training=False)
+    r = rows[-1]
+    return {"num_envs": r["num_envs"], "repeats": 1, "env_step_s": r["env_compile_s"],
+            "env_step_s_all": [r["env_compile_s"]],
+            "source": "the physics part's env chunk (a lax.scan of env steps)",
+            "training_chunk": "quick: see the training part's compile figure"}
 
 
 def default_training_config(quick: bool):
@@ -281,7 +294,7 @@ def plot(result: Dict[str, Any], out_dir: Path) -> List[str]:
                title="Physics throughput")
         ax.set_xticks(n, [str(x) for x in n])
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=8, loc="best")
         for key, (label, color, style) in list(styles.items())[:2]:
             ax2.plot(n, [r[f"{key}_over_mujoco_c"] for r in rows], style, color=color, label=f"{label} / C rollout")
             ax2.plot(n, [r[f"{key}_over_mujoco_c_1thread"] for r in rows], style.replace("-", ":"), color=color,
@@ -291,7 +304,7 @@ def plot(result: Dict[str, Any], out_dir: Path) -> List[str]:
                 title="MJX relative to MuJoCo C")
         ax2.set_xticks(n, [str(x) for x in n])
         ax2.grid(True, which="both", alpha=0.3)
-        ax2.legend(fontsize=8)
+        ax2.legend(fontsize=8, loc="best")
         m = result["machine"]
         fig.suptitle(f"bipedjax physics, {m['cpu']} ({m['usable_cores']} cores), jax {result['versions'].get('jax')}",
                      fontsize=9)
@@ -370,8 +383,12 @@ def main(argv: Optional[Sequence[str]] = None) -> Dict[str, Any]:
         seconds[name] = time.perf_counter() - start
 
     part("physics", lambda: run_physics(env, num_envs, steps, repeats))
-    part("compile", lambda: run_compile(env, min(1024, max(num_envs)), 1 if quick else 3,
-                                        default_training_config(quick)))
+    if quick:
+        # small and fast: the env step's compile is taken from the physics part (a chunk of env
+        # steps compiles in about the time of one step), the training chunk's from the training part
+        part("compile", lambda: quick_compile(result))
+    else:
+        part("compile", lambda: run_compile(env, 1024, 3, default_training_config(quick)))
     part("memory", lambda: run_memory(quick, timeout_s=300 if quick else 900))
     part("training", lambda: run_training(quick))
     part("peers", lambda: run_peers(quick))

@@ -78,6 +78,24 @@ def c_final_qpos(mj_model: mujoco.MjModel, qpos0: np.ndarray, actions: np.ndarra
     return np.array(final[:, 1:1 + mj_model.nq])
 
 
+def c_blowup_fraction(mj_model: mujoco.MjModel, qpos0: np.ndarray, actions: np.ndarray, substeps: int,
+                      max_qvel: float) -> float:
+    """Fraction of envs whose MuJoCo C rollout blew up: non-finite or |qvel| > max_qvel, or reset
+    by MuJoCo itself (it resets the data, time included, on a huge acceleration)."""
+    runner = env_sps.CRollout(mj_model, qpos0, actions, substeps)
+    try:
+        runner()
+        states = runner.state  # (num_envs, nstep, nstate): time, qpos, qvel, ...
+    finally:
+        runner.close()
+    nq, nv = mj_model.nq, mj_model.nv
+    time_ = states[:, :, 0]
+    qvel = states[:, :, 1 + nq:1 + nq + nv]
+    reset = (np.diff(time_, axis=1) < 0).any(1)
+    bad = ~np.isfinite(states).all((1, 2)) | (np.nan_to_num(np.abs(qvel), nan=np.inf).max((1, 2)) > max_qvel)
+    return float((reset | bad).mean())
+
+
 def qpos_errors(qpos: np.ndarray, reference: np.ndarray) -> Dict[str, float]:
     """Torso position error (mm) and largest hinge angle error (deg) per env: median and p90."""
     torso = np.linalg.norm(qpos[:, 0:3] - reference[:, 0:3], axis=1) * 1e3
@@ -90,7 +108,7 @@ def qpos_errors(qpos: np.ndarray, reference: np.ndarray) -> Dict[str, float]:
 # Part 1
 # ---------------------------------------------------------------------------------------------
 def sweep_solver(num_envs: int, steps: int, repeats: int, iterations: Sequence[int], ls_iterations: Sequence[int],
-                 seed: int = 0) -> List[Dict[str, object]]:
+                 seed: int = 0, stability_chunks: int = 10) -> List[Dict[str, object]]:
     base = bipedjax.BipedEnv()
     substeps = base.config.env.substeps
     states = env_sps.standing_states(base, num_envs, seed)
@@ -100,6 +118,9 @@ def sweep_solver(num_envs: int, steps: int, repeats: int, iterations: Sequence[i
     actions_np = np.asarray(actions)
 
     settings = list(itertools.product(iterations, ls_iterations))
+    default = (base.config.env.solver_iterations, base.config.env.solver_ls_iterations)
+    if default not in settings:  # the current default as the reference row
+        settings.append(default)
     envs = {s: bipedjax.BipedEnv(with_solver(base.config, *s)) for s in settings}
     compiled, compile_s, mjx_final = {}, {}, {}
     for s, env in envs.items():
@@ -117,6 +138,22 @@ def sweep_solver(num_envs: int, steps: int, repeats: int, iterations: Sequence[i
             r.close()
     reference = c_final_qpos(converged(base.mj_model), qpos0, actions_np, substeps)
 
+    # Stability: random actions for `stability_chunks` chunks in a row (2 s at the defaults) from
+    # standing, no resets: robots fall and kick on the floor, the case that blows up a weak solver.
+    max_qvel = base.config.env.max_qvel
+    blown_mjx, blown_c = {}, {}
+    chunk_actions = [env_sps.random_actions(num_envs, steps, seed + 10 + i) for i in range(stability_chunks)]
+    long_actions = np.concatenate([np.asarray(a) for a in chunk_actions])  # (chunks * steps, num_envs, nu)
+    for s in settings:
+        common.log(f"[sweep] stability iterations {s[0]} ls {s[1]} ...")
+        d, ever = data, np.zeros(num_envs, bool)
+        for a in chunk_actions:
+            d = compiled[s](d, a)
+            q, v = np.asarray(d.qpos), np.asarray(d.qvel)
+            ever |= ~np.isfinite(q).all(1) | ~np.isfinite(v).all(1) | (np.nan_to_num(np.abs(v), nan=np.inf).max(1) > max_qvel)
+        blown_mjx[s] = float(ever.mean())
+        blown_c[s] = c_blowup_fraction(envs[s].mj_model, qpos0, long_actions, substeps, max_qvel)
+
     mjx_steps = num_envs * steps * substeps
     rows = []
     for s in settings:
@@ -128,10 +165,11 @@ def sweep_solver(num_envs: int, steps: int, repeats: int, iterations: Sequence[i
             "mjx_physics_sps": mjx_sps, "mjx_spread": common.spread(mjx_seconds[s]),
             "mujoco_c_physics_sps": c_sps, "mjx_over_mujoco_c": mjx_sps / c_sps,
             "compile_s": compile_s[s],
+            "stability_seconds": stability_chunks * steps * base.config.env.control_dt,
+            "mjx_blowup_fraction": blown_mjx[s], "c_blowup_fraction": blown_c[s],
             **{f"mjx_{k}": v for k, v in qpos_errors(mjx_final[s], reference).items()},
             **{f"c_{k}": v for k, v in qpos_errors(c_at_setting, reference).items()},
         })
-    default = (base.config.env.solver_iterations, base.config.env.solver_ls_iterations)
     if default in mjx_seconds:
         t0 = common.median(mjx_seconds[default])
         for row, s in zip(rows, settings):
@@ -254,12 +292,16 @@ def main(argv: Optional[Sequence[str]] = None) -> Dict[str, object]:
               f"after {args.steps_per_call} agent steps of random actions against converged float64 MuJoCo C:")
         print(common.markdown_table(
             ["iterations", "ls_iterations", "MJX phys/s", "vs default", "C phys/s", "MJX/C",
-             "MJX torso err mm (med/p90)", "MJX joint err deg (med/p90)", "C torso err mm (med/p90)"],
+             "MJX torso err mm (med/p90)", "MJX joint err deg (med/p90)", "C torso err mm (med/p90)",
+             "blown up MJX / C"],
             [[r["solver_iterations"], r["solver_ls_iterations"], r["mjx_physics_sps"], r.get("speed_over_default"),
               r["mujoco_c_physics_sps"], r["mjx_over_mujoco_c"],
               f"{r['mjx_torso_err_mm_median']:.2f} / {r['mjx_torso_err_mm_p90']:.2f}",
               f"{r['mjx_joint_err_deg_median']:.2f} / {r['mjx_joint_err_deg_p90']:.2f}",
-              f"{r['c_torso_err_mm_median']:.2f} / {r['c_torso_err_mm_p90']:.2f}"] for r in rows]))
+              f"{r['c_torso_err_mm_median']:.2f} / {r['c_torso_err_mm_p90']:.2f}",
+              f"{r['mjx_blowup_fraction']:.3f} / {r['c_blowup_fraction']:.3f}"] for r in rows]))
+        print(f"(blown up: fraction of envs that went non-finite, past |qvel| {Config().env.max_qvel}, or were reset "
+              f"by MuJoCo, in {rows[0]['stability_seconds']:.1f} s of random actions from standing without resets)")
         print()
     if not args.skip_feet:
         feet = compare_sphere_feet(n, args.steps_per_call, repeats)

@@ -15,5 +15,6 @@ with _contextlib.redirect_stdout(_io.StringIO()):
 from bipedjax import config
 from bipedjax.env import BipedEnv, State
 from bipedjax.checkpoint import load_policy
+from bipedjax import gym as _gym  # noqa: F401, E402 - registers "bipedjax/Biped-v0" with Gymnasium
 
 __all__ = ["BipedEnv", "State", "config", "load_policy"]

@@ -21,7 +21,8 @@ features of `gait_features` and the thresholds of `bipedjax.config.GaitConfig`:
   3. good walking (res4): both feet made at least `min_steps_per_foot` touchdowns, no fall
      (terminated before Tf), forward speed at least `min_speed` leg lengths per second, lateral
      drift at most `max_lateral_drift` metres and final |yaw| at most `max_heading` radians.
-  4. otherwise "other" (reason: no steps, fell, too slow, not straight).
+  4. otherwise "other", with every res4 condition that failed as the reason (fell, too few
+     steps, too slow, not straight).
 
 A foot is in contact while the lowest point of its box is below `contact_height` (MuJoCo's soft
 contacts press the standing feet about 0.2 mm into the floor); a touchdown is the start of a
@@ -44,7 +45,7 @@ import dataclasses
 import json
 import math
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Sequence
+from typing import Any, Dict, List, Sequence
 
 import numpy as np
 
@@ -276,14 +277,17 @@ def classify_gait(f: Dict[str, float], cfg: GaitConfig) -> tuple:
         return "res3", f"both legs, Froude number {f['froude']:.3f} > {cfg.max_froude}"
     if both_legs and f["flight"] > cfg.max_flight_fraction:
         return "res3", f"both legs, both feet in the air {f['flight']:.0%} of the time"
-    if not both_legs:
-        return OTHER, f"too few steps ({n_r} right, {n_l} left touchdowns)"
+    failed = []  # every res4 condition that fails
     if f["fell"]:
-        return OTHER, f"fell after {f['seconds']:.2f} s"
+        failed.append(f"fell after {f['seconds']:.2f} s")
+    if not both_legs:
+        failed.append(f"too few steps ({n_r} right, {n_l} left touchdowns)")
     if f["speed_leg_lengths"] < cfg.min_speed:
-        return OTHER, f"too slow ({f['forward_speed']:.3f} m/s)"
+        failed.append(f"too slow ({f['forward_speed']:.3f} m/s)")
     if f["lateral_drift"] > cfg.max_lateral_drift or abs(f["final_yaw"]) > cfg.max_heading:
-        return OTHER, f"not straight (drift {f['lateral_drift']:.2f} m, yaw {f['final_yaw']:.2f} rad)"
+        failed.append(f"not straight (drift {f['lateral_drift']:.2f} m, yaw {f['final_yaw']:.2f} rad)")
+    if failed:
+        return OTHER, "; ".join(failed)
     return "res4", f"walks: {n_r}+{n_l} alternating steps at {f['forward_speed']:.3f} m/s"
 
 

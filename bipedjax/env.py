@@ -90,23 +90,30 @@ class BipedEnv(brax_base.Env):
         return self.config.env.episode_steps
 
     def reset(self, rng: jax.Array) -> State:
-        key_params, key_pose, key_next = jax.random.split(rng, 3)
-        params = sample_params(key_params, self.config.randomize)
-        qpos, z0 = self.initial_qpos(params, key_pose)
+        params, qpos, z0, obs, key_next = self.draw_episode(rng)
         data = self._reset_data(self._template, qpos)
-        prev_action = jnp.zeros(task.ACTION_SIZE, jnp.float32)
-        obs = task.observe(data.qpos, data.qvel, prev_action, z0, self.layout)
         zero = jnp.zeros((), jnp.float32)
         info = {
             "rng": key_next,
             "params": params,
             "z0": z0,
-            "prev_action": prev_action,
+            "prev_action": jnp.zeros(task.ACTION_SIZE, jnp.float32),
             "step": jnp.zeros((), jnp.int32),
             "final_obs": obs,
         }
         return State(pipeline_state=data, obs=obs, reward=zero, done=zero, metrics=self._metrics(
             {name: zero for name in rewards.TERM_NAMES}, zero), info=info, truncation=zero)
+
+    def draw_episode(self, rng: jax.Array):
+        """A new episode's draws for a key: (params, qpos, z0, first obs, the key to carry on).
+
+        Shared with the C-engine env (`bipedjax.gym`), so one key gives one episode in both."""
+        key_params, key_pose, key_next = jax.random.split(rng, 3)
+        params = sample_params(key_params, self.config.randomize)
+        qpos, z0 = self.initial_qpos(params, key_pose)
+        obs = task.observe(qpos, jnp.zeros(self.mj_model.nv, jnp.float32),
+                           jnp.zeros(task.ACTION_SIZE, jnp.float32), z0, self.layout)
+        return params, qpos, z0, obs, key_next
 
     def step(self, state: State, action: jax.Array) -> State:
         cfg = self.config.env
@@ -116,21 +123,9 @@ class BipedEnv(brax_base.Env):
         model = apply_params(self.mjx_model, self.nominal, info["params"])
         data = jax.lax.fori_loop(0, cfg.substeps, lambda _, d: mjx.step(model, d), before.replace(ctrl=action))
 
-        blown_up = task.is_blown_up(data.qpos, data.qvel, cfg.max_qvel)
-        inputs = rewards.RewardInputs(
-            qpos=data.qpos, qvel=data.qvel, prev_qvel=before.qvel, action=action,
-            prev_action=info["prev_action"], z0=info["z0"], control_dt=cfg.control_dt,
-            episode_seconds=cfg.episode_seconds)
-        terms = rewards.compute_terms(inputs)
-        reward = rewards.total_reward(terms, self.reward_scales)
-        obs = task.observe(data.qpos, data.qvel, action, info["z0"], self.layout)
-        # A blown-up env reports nothing from the bad physics: reward and terms 0, last good obs.
-        reward = jnp.where(blown_up, 0.0, reward)
-        terms = {k: jnp.where(blown_up, 0.0, v) for k, v in terms.items()}
-        obs = jnp.where(blown_up, state.obs, obs)
-
+        obs, reward, terms, terminated, blown_up = self.task_step(
+            data.qpos, data.qvel, before.qvel, action, info["prev_action"], info["z0"], state.obs)
         step = info["step"] + 1
-        terminated = task.is_terminated(data.qpos, cfg) | blown_up
         truncated = (step >= cfg.episode_steps) & ~terminated
         info = {**info, "prev_action": action, "step": step, "final_obs": obs}
         next_state = State(
@@ -142,6 +137,28 @@ class BipedEnv(brax_base.Env):
         if self.auto_reset:
             next_state = self._reset_finished(next_state, terminated | truncated)
         return next_state
+
+    def task_step(self, qpos, qvel, prev_qvel, action, prev_action, z0, prev_obs, engine_blown_up=False):
+        """The task's view of one control step, after the physics ran (shared with `bipedjax.gym`).
+
+        Returns (obs, reward, terms, terminated, blown_up). A blown-up step (non-finite or
+        exceeding max_qvel, or flagged by the engine) reports nothing from the bad physics:
+        reward and terms 0, the last good observation `prev_obs`, and terminates.
+        """
+        cfg = self.config.env
+        qpos, qvel = qpos.astype(jnp.float32), qvel.astype(jnp.float32)
+        blown_up = task.is_blown_up(qpos, qvel, cfg.max_qvel) | engine_blown_up
+        inputs = rewards.RewardInputs(
+            qpos=qpos, qvel=qvel, prev_qvel=prev_qvel.astype(jnp.float32), action=action,
+            prev_action=prev_action, z0=z0, control_dt=cfg.control_dt, episode_seconds=cfg.episode_seconds)
+        terms = rewards.compute_terms(inputs)
+        reward = rewards.total_reward(terms, self.reward_scales)
+        obs = task.observe(qpos, qvel, action, z0, self.layout)
+        reward = jnp.where(blown_up, 0.0, reward).astype(jnp.float32)
+        terms = {k: jnp.where(blown_up, 0.0, v) for k, v in terms.items()}
+        obs = jnp.where(blown_up, prev_obs, obs)
+        terminated = task.is_terminated(qpos, cfg) | blown_up
+        return obs, reward, terms, terminated, blown_up
 
     # helpers -----------------------------------------------------------------------------
     def initial_qpos(self, params: PhysicsParams, key: jax.Array):

@@ -29,7 +29,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
-from typing import Any, Dict, Optional, Tuple
+from typing import Any, Dict, Optional
 
 import gymnasium
 import jax
@@ -37,10 +37,10 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from bipedjax import rewards, task
+from bipedjax import task
 from bipedjax.config import Config, to_dict
-from bipedjax.env import BipedEnv
-from bipedjax.randomize import PhysicsParams, model_fields, sample_params
+from bipedjax.env import BipedEnv, load_model
+from bipedjax.randomize import PhysicsParams, model_fields
 
 ENV_ID = "bipedjax/Biped-v0"
 
@@ -51,36 +51,16 @@ class _TaskFunctions:
     def __init__(self, config: Config):
         self.mjx_env = BipedEnv(config, auto_reset=False)  # for initial_qpos, layout, nominal
         self.reset = jax.jit(self._reset)
+        self.model_fields = jax.jit(lambda params: model_fields(self.mjx_env.nominal, params))
         self.step = jax.jit(self._step)
 
     def _reset(self, rng):
-        """BipedEnv.reset's draws: (params, model fields, qpos, z0, obs) for a JAX key."""
-        env = self.mjx_env
-        key_params, key_pose, _ = jax.random.split(rng, 3)  # the split of BipedEnv.reset
-        params = sample_params(key_params, env.config.randomize)
-        qpos, z0 = env.initial_qpos(params, key_pose)
-        obs = task.observe(qpos, jnp.zeros(env.mj_model.nv, jnp.float32),
-                           jnp.zeros(task.ACTION_SIZE, jnp.float32), z0, env.layout)
-        return params, model_fields(env.nominal, params), qpos, z0, obs
+        """BipedEnv.reset's draws: (params, qpos, z0, obs) for a JAX key."""
+        return self.mjx_env.draw_episode(rng)[:4]
 
-    def _step(self, qpos, qvel, prev_qvel, action, prev_action, z0, prev_obs, engine_blown_up):
+    def _step(self, *args):
         """BipedEnv.step's task part, after the physics: (obs, reward, terms, terminated, blown_up)."""
-        env = self.mjx_env
-        cfg = env.config.env
-        qpos = qpos.astype(jnp.float32)
-        qvel = qvel.astype(jnp.float32)
-        blown_up = task.is_blown_up(qpos, qvel, cfg.max_qvel) | engine_blown_up
-        inputs = rewards.RewardInputs(
-            qpos=qpos, qvel=qvel, prev_qvel=prev_qvel.astype(jnp.float32), action=action,
-            prev_action=prev_action, z0=z0, control_dt=cfg.control_dt, episode_seconds=cfg.episode_seconds)
-        terms = rewards.compute_terms(inputs)
-        reward = rewards.total_reward(terms, env.reward_scales)
-        obs = task.observe(qpos, qvel, action, z0, env.layout)
-        reward = jnp.where(blown_up, 0.0, reward)
-        terms = {k: jnp.where(blown_up, 0.0, v) for k, v in terms.items()}
-        obs = jnp.where(blown_up, prev_obs, obs)
-        terminated = task.is_terminated(qpos, cfg) | blown_up
-        return obs, reward.astype(jnp.float32), terms, terminated, blown_up
+        return self.mjx_env.task_step(*args)
 
 
 @functools.lru_cache(maxsize=8)
@@ -119,10 +99,7 @@ class BipedGymEnv(gymnasium.Env):
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.config.env.control_dt))}
         self._fns = task_functions(self.config)
         mjx_env = self._fns.mjx_env
-        self.model = mujoco.MjModel.from_xml_path(self.config.env.model_path)
-        self.model.opt.timestep = self.config.env.physics_dt
-        self.model.opt.iterations = self.config.env.solver_iterations
-        self.model.opt.ls_iterations = self.config.env.solver_ls_iterations
+        self.model = load_model(self.config)  # this env's own copy: reset writes its noise into it
         self.data = mujoco.MjData(self.model)
         self.layout = mjx_env.layout
         self.substeps = self.config.env.substeps
@@ -143,14 +120,21 @@ class BipedGymEnv(gymnasium.Env):
 
     # Gymnasium interface ------------------------------------------------------------------
     def reset(self, *, seed: Optional[int] = None, options: Optional[Dict[str, Any]] = None):
-        """A new episode. options: {"key": a JAX PRNG key} replays `BipedEnv.reset(key)`."""
+        """A new episode.
+
+        options: {"key": a JAX PRNG key} replays `BipedEnv.reset(key)`; {"param_scale": {kind:
+        factor}} multiplies the drawn physics factors of `SCALABLE_PARAMS` kinds (e.g. friction
+        0.5: half the friction), to test conditions not seen in training.
+        """
         super().reset(seed=seed)
-        key = (options or {}).get("key")
+        options = options or {}
+        key = options.get("key")
         if key is None:
             key = jax.random.PRNGKey(int(self.np_random.integers(0, 2**31 - 1)))
-        params, fields, qpos, z0, obs = self._fns.reset(key)
+        params, qpos, z0, obs = self._fns.reset(key)
+        params = scale_params(params, options.get("param_scale") or {})
         self.params = jax.tree.map(np.asarray, params)
-        for name, value in fields.items():  # this episode's physics, as the MJX env's model has it
+        for name, value in self._fns.model_fields(params).items():  # as the MJX env's model has it
             getattr(self.model, name)[...] = np.asarray(value)
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:] = np.asarray(qpos)
@@ -171,9 +155,9 @@ class BipedGymEnv(gymnasium.Env):
         # MuJoCo C resets the data itself (and warns) on a non-finite or huge acceleration, where
         # MJX would let the NaN through: both count as blown up.
         engine_blown_up = self._bad_physics_warnings() > warnings_before
-        obs, reward, terms, terminated, blown_up = self._fns.step(
+        obs, reward, terms, terminated, blown_up = jax.device_get(self._fns.step(
             self.data.qpos, self.data.qvel, prev_qvel, action, self._prev_action, self._z0, self._obs,
-            np.bool_(engine_blown_up))
+            np.bool_(engine_blown_up)))
         self._obs = np.asarray(obs)
         self._prev_action = action
         self._step_count += 1
@@ -224,6 +208,21 @@ class BipedGymEnv(gymnasium.Env):
         return {"step": self._step_count, "nonfinite": nonfinite, "z0": float(self._z0),
                 "params": _params_dict(self.params),
                 **terms}
+
+
+SCALABLE_PARAMS = ("contact_stiffness", "contact_damping", "friction", "mass")
+"""Physics factors that `scale_params` may change after the draw: those that leave the reset
+pose alone (the dimensions set the initial torso height, so scaling them would need a new pose)."""
+
+
+def scale_params(params: PhysicsParams, scale: Dict[str, float]) -> PhysicsParams:
+    """The drawn factors times `scale` ({kind: factor}, kinds in SCALABLE_PARAMS)."""
+    for kind, factor in scale.items():
+        if kind not in SCALABLE_PARAMS:
+            raise ValueError(f"cannot scale physics parameter {kind!r}; choose from {', '.join(SCALABLE_PARAMS)}")
+        if not (isinstance(factor, (int, float)) and np.isfinite(factor) and factor > 0):
+            raise ValueError(f"physics scale {kind}={factor!r} must be a number > 0")
+    return params.replace(**{k: getattr(params, k) * jnp.float32(v) for k, v in scale.items()})
 
 
 def _params_dict(params: Optional[PhysicsParams]) -> Dict[str, float]:

@@ -43,8 +43,8 @@ written). Two kinds:
       q_mean/target_mean means over the interval's updates (null in warm-up; "losses/critic" is
       the TD loss, "losses/actor" -mean Q, L2 terms excluded), env/nonfinite_resets the count
       in the interval, sps/* agent steps, physics steps and gradient updates per second of
-      wall time over the interval (the first chunk's compile excluded), sys/rss_mb the process's
-      resident memory. A "start" line (kind "start") records the config and the replay size.
+      wall time over the interval (summed over seeds; the first chunk's compile excluded),
+      sys/rss_mb the process's resident memory. A "start" line (kind "start") records the config and the replay size.
 On resume, lines with a step beyond the restored checkpoint's (written after it, before the
 run stopped) are dropped, so the log continues without duplicates.
 """
@@ -260,7 +260,9 @@ def seed_slice(tree, k: int):
 
 
 def stack_seeds(trees: List[Any]):
-    return jax.tree.map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *trees)
+    """Stack per-seed pytrees along a new leading axis, as host-made (uncommitted) arrays: arrays
+    restored by orbax are committed to a device, and jit would compile the chunk again for them."""
+    return jax.tree.map(lambda *xs: jnp.asarray(np.stack([np.asarray(x) for x in xs])), *trees)
 
 
 def run_dirs(config: Config) -> List[Path]:
@@ -448,6 +450,10 @@ def run(config: Config, *, verbose: bool = True) -> RunResult:
     iters_per_chunk = t.chunk_iterations
     steps_per_iteration = t.num_envs
     total_iterations = math.ceil(t.total_steps / (steps_per_iteration * iters_per_chunk)) * iters_per_chunk
+    say(f"training {total_iterations * steps_per_iteration:,} agent steps per seed: "
+        f"{total_iterations // iters_per_chunk} chunks of {iters_per_chunk} iterations x {t.num_envs} envs, "
+        f"{t.updates_per_step} update(s) of {config.agent.batch_size} per iteration; run dir "
+        f"{dirs[0] if len(dirs) == 1 else Path(t.ckpt_dir) / 'seed_<k>'}")
 
     resume_step, host_states = None, [dict() for _ in dirs]
     if t.resume is not None:

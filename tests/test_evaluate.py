@@ -24,12 +24,9 @@ REQUIRED = ("episode_reward", "episodes", "falls", "forward_distance_mean", "for
 EPISODES = 3
 
 
-def _env():
-    return {**os.environ, "JAX_PLATFORMS": "cpu", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-
-
-def _run(*args, timeout=300):
-    return subprocess.run([sys.executable, *map(str, args)], cwd=ROOT, env=_env(), capture_output=True,
+def _run(*args, timeout=300, **env):
+    env = {**os.environ, "JAX_PLATFORMS": "cpu", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), **env}
+    return subprocess.run([sys.executable, *map(str, args)], cwd=ROOT, env=env, capture_output=True,
                           text=True, timeout=timeout)
 
 
@@ -96,30 +93,38 @@ def test_mjx_evaluation_writes_the_report_and_every_figure(run_dir, mjx_report):
     assert "episode reward" in stdout and "gait classes" in stdout
 
 
-def test_mujoco_backend_with_overrides_noise_off_and_a_video(run_dir, mjx_report, tmp_path):
+def test_mujoco_backend_with_overrides_noise_off_and_a_video(run_dir, evaluate_module, capsys, tmp_path):
     out = tmp_path / "eval_c"
-    proc = _run("evaluate.py", run_dir, "--backend", "mujoco", "--episodes", EPISODES, "--out", out,
-                "--param-noise", "off", "--override", "randomize.friction_std=0.3",
-                "--override", "gait.max_froude=0.2", "--video-seconds", "0.25")
-    assert proc.returncode == 0, proc.stderr[-2000:]
+    code = evaluate_module.main([
+        str(run_dir), "--backend", "mujoco", "--episodes", str(EPISODES), "--out", str(out), "--param-noise", "off",
+        "--override", "randomize.friction_std=0.3", "--override", "physics.friction=0.5",
+        "--override", "gait.max_froude=0.2", "--video-seconds", "0.25"])
+    stdout = capsys.readouterr().out
+    assert code == 0
     rep = json.loads((out / "report.json").read_text())
     _check_report(rep, "mujoco", EPISODES)
-    assert rep["overrides"] == {"randomize.friction_std": 0.3, "gait.max_froude": 0.2}
+    assert rep["overrides"] == {"randomize.friction_std": 0.3, "physics.friction": 0.5, "gait.max_froude": 0.2}
     assert rep["gait_thresholds"]["max_froude"] == 0.2 and rep["param_noise"] is False
-    assert all(v == 1.0 for ep in rep["per_episode"] for v in ep["params"].values())
+    for ep in rep["per_episode"]:  # noise off: the nominal robot, but with half its friction
+        assert ep["params"] == {**{k: 1.0 for k in ep["params"]}, "friction": 0.5}
     for name in FIGURES:
         assert (out / name).stat().st_size > 10_000, name
     if rep["video"] is None:  # a machine without offscreen OpenGL: said clearly, the rest done
-        assert "OpenGL" in rep["video_note"] and "video skipped" in proc.stdout
+        assert "OpenGL" in rep["video_note"] and "video skipped" in stdout
     else:
         assert (out / "rollout.mp4").stat().st_size > 1_000
 
 
-def test_both_backends_agree_on_the_same_episodes(run_dir, mjx_report, tmp_path):
+def test_both_backends_agree_and_no_opengl_still_completes(run_dir, mjx_report, tmp_path):
     out = tmp_path / "eval_c_noise"
-    proc = _run("evaluate.py", run_dir, "--backend", "mujoco", "--episodes", EPISODES, "--out", out, "--no-video")
+    # an OpenGL backend that cannot load: the video is skipped with a message, the rest is written
+    proc = _run("evaluate.py", run_dir, "--backend", "mujoco", "--episodes", EPISODES, "--out", out,
+                MUJOCO_GL="no-such-backend")
     assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "video skipped: no OpenGL backend" in proc.stdout and "no-such-backend" in proc.stdout
     c, mjx = json.loads((out / "report.json").read_text()), mjx_report[0]
+    assert c["video"] is None and "OpenGL" in c["video_note"]
+    assert all((out / name).stat().st_size > 10_000 for name in FIGURES)
     for a, b in zip(c["per_episode"], mjx["per_episode"]):
         assert a["params"] == pytest.approx(b["params"], rel=1e-6)  # the same physics per episode
     # float64 C against float32 MJX: the same policy gives nearly the same episodes
@@ -179,7 +184,8 @@ def test_error_cases(run_dir, evaluate_module, capsys, tmp_path):
 
     # a checkpoint of a robot with other actuators
     five = tmp_path / "five_motors.xml"
-    five.write_text((ROOT / "models" / "biped.xml").read_text().replace('<motor name="left_hip" joint="left_hip"/>', ""))
+    xml = (ROOT / "models" / "biped.xml").read_text()
+    five.write_text(xml.replace('<motor name="left_hip" joint="left_hip"/>', ""))
     other_robot = _copy_run(run_dir, tmp_path / "other_robot")
     _edit_saved_config(other_robot, lambda c: c["env"].update(model_path=str(five)))
     msg = _fails(ev, capsys, other_robot)
@@ -188,6 +194,7 @@ def test_error_cases(run_dir, evaluate_module, capsys, tmp_path):
     assert "unknown config key" in _fails(ev, capsys, run_dir, "--override", "env.nope=1")
     assert "env.fall_height" in _fails(ev, capsys, run_dir, "--override", "env.fall_height=-1")
     assert "KEY=VALUE" in _fails(ev, capsys, run_dir, "--override", "friction")
+    assert "unknown physics parameter" in _fails(ev, capsys, run_dir, "--override", "physics.leg_length=2")
 
 
 def test_per_seed_run_directories(run_dir, evaluate_module, tmp_path):

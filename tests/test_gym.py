@@ -102,6 +102,19 @@ def test_blown_up_physics_terminates_with_zero_reward(c_env):
     np.testing.assert_array_equal(obs, before)  # the last good observation
 
 
+def test_param_scale_multiplies_the_drawn_physics(short_env, c_env):
+    key = jax.random.PRNGKey(11)
+    c_env.reset(options={"key": key})
+    drawn = c_env.params
+    friction = c_env.model.pair_friction.copy()
+    c_env.reset(options={"key": key, "param_scale": {"friction": 0.5, "mass": 2.0}})
+    assert float(c_env.params.friction) == pytest.approx(0.5 * float(drawn.friction))
+    assert float(c_env.params.mass) == pytest.approx(2.0 * float(drawn.mass))
+    np.testing.assert_allclose(c_env.model.pair_friction[:, :2], 0.5 * friction[:, :2], rtol=1e-6)
+    with pytest.raises(ValueError, match="leg_length"):
+        c_env.reset(options={"key": key, "param_scale": {"leg_length": 2.0}})
+
+
 def test_seeded_resets_are_reproducible(c_env):
     a, _ = c_env.reset(seed=5)
     pa = c_env.params

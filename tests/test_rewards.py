@@ -81,7 +81,7 @@ def total(cfg):
 
 
 def test_r1_is_eq10():
-    x, y, z = STATE["x"], STATE["y"], STATE["z"]
+    y, z = STATE["y"], STATE["z"]
     vx = STATE["v"][0]
     zhat = z / Z0 - 1
     expected = vx - 3 * y**2 - 50 * zhat**2 + 25 * TS / TF - 0.02 * np.sum(STATE["prev_action"] ** 2)

@@ -1,0 +1,319 @@
+"""Peers on the same machine and task, at equal wall-clock: our DDPG, brax SAC, SB3 DDPG and TD3.
+
+    python benchmarks/peers.py --wall 150             # each trainer gets 150 s of wall time
+    python benchmarks/peers.py --quick
+
+Each trainer trains on the default task (`bipedjax.config.Config()`: reward, parameter noise,
+20 s episodes) for the same wall-clock budget, counted from the moment it is asked to train
+(compilation included: the user waits for it too; the JAX trainers' compile seconds are
+reported separately), then its deterministic policy is evaluated by one evaluator for all:
+`evaluate.rollout_mujoco` (the Gymnasium C-engine env, the same episode keys for every peer) and
+`bipedjax.analysis.episode_stats` (falls, forward speed).
+
+  bipedjax_ddpg  bipedjax.trainer at the default config (its jitted chunk looped until the budget)
+  brax_sac       brax.training.agents.sac on our MJX `BipedEnv` (brax wraps it with its own episode
+                 and auto-reset wrappers); stopped at the first evaluation past the budget, its
+                 policy read back from that evaluation's checkpoint
+  sb3_ddpg/td3   Stable-Baselines3 on `gymnasium.make("bipedjax/Biped-v0")` (one C-engine env
+                 stepped from Python, one update per step, 400/300 networks, OU noise as in the
+                 MathWorks example); the `peers` extra, skipped with a message when not installed
+
+Steps/s are agent steps per second of training wall time after the first compile (for SB3,
+over the whole budget, learning included).
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import os
+import sys
+import tempfile
+import time
+import traceback
+from pathlib import Path
+from typing import Any, Callable, Dict, Optional, Sequence
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+import common  # noqa: E402
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from bipedjax.config import Config, replace_path  # noqa: E402
+
+
+class _StopTraining(Exception):
+    """Raised from brax's progress callback once the wall-clock budget is spent."""
+
+
+# ---------------------------------------------------------------------------------------------
+# One evaluator for every peer
+# ---------------------------------------------------------------------------------------------
+def evaluate_policy(policy: Callable[[np.ndarray], np.ndarray], episodes: int, seed: int = 123) -> Dict[str, Any]:
+    """Deterministic episodes in the C-engine Gymnasium env: falls and forward speed."""
+    sys.path.insert(0, str(common.REPO))
+    import evaluate  # the project's evaluator (repo root)
+
+    from bipedjax import BipedEnv, analysis
+
+    config = Config()
+    env = BipedEnv(config)
+    keys = jax.random.split(jax.random.PRNGKey(seed), episodes)
+    start = time.perf_counter()
+    rollout = evaluate.rollout_mujoco(config, env, policy, keys)
+    stats = analysis.episode_stats(rollout)
+    return {
+        "episodes": episodes,
+        "falls": int(np.sum(stats["fell"])),
+        "fall_fraction": float(np.mean(stats["fell"])),
+        "forward_speed_mps": float(np.mean(stats["forward_speed"])),
+        "forward_distance_m": float(np.mean(stats["forward_distance"])),
+        "episode_seconds": float(np.mean(stats["seconds"])),
+        "episode_reward": float(np.mean(stats["reward"])),
+        "eval_wall_s": time.perf_counter() - start,
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# Our DDPG
+# ---------------------------------------------------------------------------------------------
+def bipedjax_ddpg(wall_s: float, quick: bool) -> Dict[str, Any]:
+    from bipedjax import trainer
+
+    cfg = Config()
+    if quick:
+        cfg = _small_training(cfg)
+    start = time.perf_counter()
+    fns = trainer.make_train(cfg)
+    ts = fns.init(trainer.seed_keys(cfg))
+    chunk = fns.chunk.lower(ts).compile()
+    compile_s = time.perf_counter() - start
+    per_chunk = cfg.train.num_envs * cfg.train.chunk_iterations
+    steps, train_start = 0, time.perf_counter()
+    while True:
+        ts, _ = chunk(ts)
+        jax.block_until_ready(ts.iteration)
+        steps += per_chunk
+        if time.perf_counter() - start >= wall_s:
+            break
+    train_s = time.perf_counter() - train_start
+    actor = jax.tree.map(lambda x: x[0], ts.agent.actor_params)  # seed 0
+    act = jax.jit(fns.learner.policy)
+    return {
+        "settings": {"num_envs": cfg.train.num_envs, "updates_per_step": cfg.train.updates_per_step,
+                     "batch_size": cfg.agent.batch_size, "warmup_steps": cfg.train.warmup_steps,
+                     "hidden": list(cfg.agent.actor_hidden)},
+        "compile_s": compile_s, "wall_s": time.perf_counter() - start, "agent_steps": steps,
+        "agent_sps": steps / train_s,
+        "updates": int(max(0, steps - cfg.train.warmup_steps) // cfg.train.num_envs * cfg.train.updates_per_step),
+        "policy": lambda obs: np.asarray(act(actor, jnp.asarray(obs, jnp.float32))),
+    }
+
+
+def _small_training(cfg: Config) -> Config:
+    for path, value in (("train.num_envs", 16), ("train.chunk_iterations", 8), ("train.warmup_steps", 64),
+                        ("train.replay_capacity", 4096), ("agent.batch_size", 32)):
+        try:
+            cfg = replace_path(cfg, path, value)
+        except Exception:  # a field the trainer renamed: keep its default
+            pass
+    return cfg
+
+
+# ---------------------------------------------------------------------------------------------
+# brax SAC
+# ---------------------------------------------------------------------------------------------
+def brax_sac(wall_s: float, quick: bool, eval_every_s: float = 15.0) -> Dict[str, Any]:
+    from brax.training.agents.sac import checkpoint as sac_checkpoint
+    from brax.training.agents.sac import networks as sac_networks
+    from brax.training.agents.sac import train as sac
+
+    from bipedjax import BipedEnv
+
+    cfg = Config()
+    env = BipedEnv(cfg, auto_reset=False)  # brax adds its own episode and auto-reset wrappers
+    if quick:
+        settings = dict(num_envs=8, batch_size=32, min_replay_size=64, max_replay_size=4096,
+                        grad_updates_per_step=1, num_eval_envs=2, hidden=(32, 32), episode_length=40,
+                        expected_sps=2000)
+    else:
+        settings = dict(num_envs=128, batch_size=256, min_replay_size=8192, max_replay_size=1_000_000,
+                        grad_updates_per_step=8, num_eval_envs=16, hidden=(256, 256),
+                        episode_length=cfg.env.episode_steps, expected_sps=6000)
+    # brax counts in steps, not seconds: plan enough steps for the budget at a generous speed,
+    # with an evaluation (and checkpoint) every `eval_every_s`, and stop at the first past it.
+    num_evals = max(2, int(wall_s / eval_every_s) + 1)
+    num_timesteps = int(settings["expected_sps"] * wall_s * 2)
+    progress = []
+    start = time.perf_counter()
+
+    def on_progress(step, metrics):
+        progress.append({"step": int(step), "wall_s": time.perf_counter() - start,
+                         "eval_episode_reward": float(metrics.get("eval/episode_reward", np.nan)),
+                         "training_sps": float(metrics.get("training/sps", np.nan))})
+        if step > 0 and time.perf_counter() - start >= wall_s:
+            raise _StopTraining
+
+    network_factory = functools.partial(sac_networks.make_sac_networks, hidden_layer_sizes=settings["hidden"])
+    with tempfile.TemporaryDirectory() as ckpt:
+        try:
+            sac.train(environment=env, num_timesteps=num_timesteps, episode_length=settings["episode_length"],
+                      num_envs=settings["num_envs"], num_eval_envs=settings["num_eval_envs"],
+                      batch_size=settings["batch_size"], min_replay_size=settings["min_replay_size"],
+                      max_replay_size=settings["max_replay_size"],
+                      grad_updates_per_step=settings["grad_updates_per_step"], num_evals=num_evals,
+                      learning_rate=3e-4, discounting=0.99, seed=0, network_factory=network_factory,
+                      deterministic_eval=True, progress_fn=on_progress, checkpoint_logdir=ckpt)
+        except _StopTraining:
+            pass
+        wall = time.perf_counter() - start
+        latest = max((p for p in Path(ckpt).iterdir() if p.name.isdigit()), key=lambda p: int(p.name))  # <step:012d>/
+        inference = sac_checkpoint.load_policy(latest, network_factory=network_factory)
+    act = jax.jit(lambda obs: inference(obs, jax.random.PRNGKey(0))[0])
+    trained = [p for p in progress if p["step"] > 0]
+    first = progress[0] if progress else {"wall_s": float("nan")}
+    sps = float(np.nanmedian([p["training_sps"] for p in trained])) if trained else float("nan")
+    return {
+        "settings": {k: v for k, v in settings.items() if k != "expected_sps"} | {"hidden": list(settings["hidden"])},
+        "compile_s": first["wall_s"],  # to the first (untrained) evaluation: compile of both programs
+        "wall_s": wall, "agent_steps": trained[-1]["step"] if trained else 0, "agent_sps": sps,
+        "progress": progress,
+        "policy": lambda obs: np.asarray(act(jnp.asarray(obs, jnp.float32))),
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# Stable-Baselines3
+# ---------------------------------------------------------------------------------------------
+def sb3_available() -> Optional[str]:
+    """None when SB3 and torch import, else why not."""
+    try:
+        import stable_baselines3  # noqa: F401
+        import torch  # noqa: F401
+    except ImportError as err:
+        return f"{err.name or err} is not installed (pip install -e '.[peers]')"
+    return None
+
+
+def sb3(algo: str, wall_s: float, quick: bool) -> Dict[str, Any]:
+    import gymnasium
+    import stable_baselines3 as sb
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.noise import OrnsteinUhlenbeckActionNoise
+
+    import bipedjax.gym  # noqa: F401  (registers bipedjax/Biped-v0)
+
+    env = gymnasium.make("bipedjax/Biped-v0")
+    dt = Config().env.control_dt
+    # The MathWorks OU noise (mean attraction 1, std 0.1 per sqrt(s)) in SB3's discretization.
+    noise = OrnsteinUhlenbeckActionNoise(mean=np.zeros(6), sigma=0.1 * np.ones(6), theta=1.0, dt=dt)
+    hidden = [32, 32] if quick else [400, 300]
+    kwargs = dict(policy_kwargs=dict(net_arch=hidden), learning_rate=1e-3, buffer_size=1_000_000,
+                  learning_starts=100 if quick else 1000, batch_size=32 if quick else 256, tau=5e-3,
+                  gamma=0.99, train_freq=1, gradient_steps=1, action_noise=noise, seed=0, verbose=0,
+                  device="cpu")
+    model = {"ddpg": sb.DDPG, "td3": sb.TD3}[algo]("MlpPolicy", env, **kwargs)
+
+    class WallClock(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.start = time.perf_counter()
+
+        def _on_step(self) -> bool:
+            return time.perf_counter() - self.start < wall_s
+
+    cb = WallClock()
+    model.learn(total_timesteps=10**9, callback=cb)
+    wall = time.perf_counter() - cb.start
+    steps = int(model.num_timesteps)
+    env.close()
+    return {
+        "settings": {"num_envs": 1, "hidden": hidden, "batch_size": kwargs["batch_size"],
+                     "learning_starts": kwargs["learning_starts"], "updates_per_step": 1},
+        "compile_s": 0.0, "wall_s": wall, "agent_steps": steps, "agent_sps": steps / wall,
+        "updates": max(0, steps - kwargs["learning_starts"]),
+        "policy": lambda obs: model.predict(obs, deterministic=True)[0],
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+def run(quick: bool = False, wall_s: Optional[float] = None, episodes: Optional[int] = None,
+        which: Sequence[str] = ("bipedjax_ddpg", "brax_sac", "sb3_ddpg", "sb3_td3")) -> Dict[str, Any]:
+    wall_s = wall_s if wall_s is not None else (5.0 if quick else 150.0)
+    episodes = episodes or (2 if quick else 8)
+    out: Dict[str, Any] = {"wall_budget_s": wall_s, "eval_episodes": episodes,
+                           "evaluator": "evaluate.rollout_mujoco (C engine), Config() task, deterministic policy"}
+    missing = sb3_available()
+    runners = {"bipedjax_ddpg": lambda: bipedjax_ddpg(wall_s, quick), "brax_sac": lambda: brax_sac(wall_s, quick),
+               "sb3_ddpg": lambda: sb3("ddpg", wall_s, quick), "sb3_td3": lambda: sb3("td3", wall_s, quick)}
+    for name in which:
+        if name.startswith("sb3") and missing:
+            out[name] = {"skipped": missing}
+            common.log(f"[peers] {name} skipped: {missing}")
+            continue
+        if name == "bipedjax_ddpg" and _missing_module("bipedjax.trainer"):
+            out[name] = {"skipped": "bipedjax.trainer is not there"}
+            continue
+        common.log(f"[peers] {name}: training for {wall_s:.0f} s ...")
+        try:
+            r = runners[name]()
+            policy = r.pop("policy")
+            r["eval"] = evaluate_policy(policy, episodes)
+            out[name] = r
+            common.log(f"[peers]   {r['agent_steps']:,} agent steps, {r['agent_sps']:,.0f} steps/s; eval falls "
+                       f"{r['eval']['falls']}/{episodes}, forward {r['eval']['forward_speed_mps']:.3f} m/s")
+        except Exception as err:
+            out[name] = {"failed": f"{type(err).__name__}: {err}"}
+            common.log(traceback.format_exc())
+    out["markdown"] = markdown(out)
+    return out
+
+
+def _missing_module(name: str) -> bool:
+    import importlib.util
+
+    try:
+        return importlib.util.find_spec(name) is None
+    except ModuleNotFoundError:
+        return True
+
+
+def markdown(out: Dict[str, Any]) -> str:
+    rows = []
+    for name in ("bipedjax_ddpg", "brax_sac", "sb3_ddpg", "sb3_td3"):
+        r = out.get(name)
+        if r is None:
+            continue
+        if "eval" not in r:
+            rows.append([name, r.get("skipped") or r.get("failed"), None, None, None, None, None, None])
+            continue
+        e = r["eval"]
+        rows.append([name, r["settings"].get("num_envs"), r["agent_sps"], r["agent_steps"], r["compile_s"],
+                     r["wall_s"], f"{e['falls']}/{e['episodes']}", e["forward_speed_mps"]])
+    head = (f"Each trainer trained for {out['wall_budget_s']:.0f} s of wall time (compile included), then "
+            f"{out['eval_episodes']} deterministic evaluation episodes in the C-engine env.\n\n")
+    return head + common.markdown_table(
+        ["trainer", "num_envs", "agent steps/s", "agent steps done", "compile s", "wall s", "eval falls",
+         "eval forward m/s"], rows)
+
+
+def main(argv: Optional[Sequence[str]] = None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--wall", type=float, default=None, help="wall-clock seconds per trainer (default 150, quick 5)")
+    p.add_argument("--episodes", type=int, default=None, help="evaluation episodes (default 8, quick 2)")
+    p.add_argument("--only", nargs="+", default=None, choices=["bipedjax_ddpg", "brax_sac", "sb3_ddpg", "sb3_td3"])
+    p.add_argument("--quick", action="store_true")
+    p.add_argument("--json", default=None)
+    args = p.parse_args(argv)
+    kwargs = {"which": args.only} if args.only else {}
+    out = run(args.quick, args.wall, args.episodes, **kwargs)
+    print(out["markdown"])
+    if args.json:
+        common.write_json(args.json, {"machine": common.machine_info(), "versions": common.versions(), "peers": out})
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,120 @@
+"""The benchmark harness: `benchmarks/run.py --quick --json` runs and writes the promised fields.
+
+The quick run's physics and compile parts run in a child process (as a user runs them); the
+training, memory and peers parts need compiled trainers and take minutes on a 2-core CPU, so
+they are left to `python benchmarks/run.py --quick` itself. Also: the sphere-feet model of the
+solver sweep, and the table and plot writers on a synthetic result.
+"""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+BENCH = REPO / "benchmarks"
+sys.path.insert(0, str(BENCH))
+
+PHYSICS_ROW_FIELDS = (
+    # the names of issue 2 (env_sps.py --json) and of issue 6 (run.py)
+    "num_envs", "bare_mjx_physics_sps", "env_physics_sps", "env_agent_sps", "mujoco_c_physics_sps",
+    "mujoco_c_1thread_physics_sps", "env_over_bare_time", "bare_mjx_over_mujoco_c", "env_over_mujoco_c",
+    "env_over_mujoco_c_1thread", "bare_mjx_over_mujoco_c_1thread", "env_compile_s",
+)
+
+
+def test_run_quick_physics_and_compile_write_json_table_and_plot(tmp_path):
+    out_json = tmp_path / "bench.json"
+    env = {**os.environ, "JAX_PLATFORMS": "cpu"}
+    p = subprocess.run(
+        [sys.executable, str(BENCH / "run.py"), "--quick", "--parts", "physics", "compile", "--num-envs", "4",
+         "--steps-per-call", "2", "--json", str(out_json), "--out", str(tmp_path)],
+        capture_output=True, text=True, timeout=300, cwd=tmp_path, env=env)
+    assert p.returncode == 0, p.stderr[-3000:]
+    result = json.loads(out_json.read_text())
+
+    for key in ("machine", "versions", "settings", "physics", "compile", "errors", "total_seconds"):
+        assert key in result, key
+    assert result["errors"] == {}
+    assert result["machine"]["cores"] >= 1 and result["machine"]["cpu"]
+    for pkg in ("jax", "mujoco", "mujoco-mjx"):
+        assert result["versions"][pkg]
+    s = result["settings"]
+    assert s["substeps"] == 5 and s["solver_iterations"] >= 1 and s["steps_per_call"] == 2
+
+    (row,) = result["physics"]
+    assert row["num_envs"] == 4
+    for field in PHYSICS_ROW_FIELDS:
+        assert field in row, field
+        assert np.isfinite(row[field]) and row[field] > 0, (field, row[field])
+    assert row["env_agent_sps"] == pytest.approx(row["env_physics_sps"] / s["substeps"])
+    assert row["env_over_mujoco_c"] == pytest.approx(row["env_physics_sps"] / row["mujoco_c_physics_sps"])
+    assert len(row["env_seconds"]) == s["repeats"] >= 3
+    assert result["compile"]["env_step_s"] > 0
+
+    table = (tmp_path / "benchmark.md").read_text()
+    assert "| num_envs |" in table and "Physics steps/s" in table
+    assert (tmp_path / "physics_scaling.png").stat().st_size > 10_000
+    assert "| num_envs |" in p.stdout  # the table is printed too
+
+
+def test_sphere_feet_model_puts_four_spheres_on_each_sole():
+    import solver_sweep
+
+    xml = (REPO / "models" / "biped.xml").read_text()
+    box = mujoco.MjModel.from_xml_string(xml)
+    spheres = mujoco.MjModel.from_xml_string(solver_sweep.sphere_feet_xml(xml, radius=0.003))
+    assert box.npair == 2 and spheres.npair == 8
+    np.testing.assert_allclose(spheres.body_mass, box.body_mass)  # the spheres weigh nothing
+    np.testing.assert_array_equal(spheres.pair_solref, np.repeat(box.pair_solref, 4, axis=0))
+    np.testing.assert_array_equal(spheres.pair_friction, np.repeat(box.pair_friction, 4, axis=0))
+
+    # standing on the floor: every sphere's bottom at the box sole's height
+    d_box, d_sph = mujoco.MjData(box), mujoco.MjData(spheres)
+    for m, d in ((box, d_box), (spheres, d_sph)):
+        mujoco.mj_forward(m, d)
+    foot = mujoco.mj_name2id(box, mujoco.mjtObj.mjOBJ_GEOM, "right_foot")
+    sole = d_box.geom_xpos[foot, 2] - box.geom_size[foot, 2]  # the foot box is level at qpos0
+    for i in range(4):
+        g = mujoco.mj_name2id(spheres, mujoco.mjtObj.mjOBJ_GEOM, f"right_sole{i}")
+        assert d_sph.geom_xpos[g, 2] - spheres.geom_size[g, 0] == pytest.approx(sole, abs=1e-9)
+
+
+def test_markdown_and_plots_from_a_result(tmp_path):
+    import run
+
+    rows = []
+    for n, bare in ((1, 2e3), (16, 2e4), (256, 4e4)):
+        env_sps = 0.95 * bare
+        rows.append({"num_envs": n, "bare_mjx_physics_sps": bare, "env_physics_sps": env_sps,
+                     "env_agent_sps": env_sps / 5, "mujoco_c_1thread_physics_sps": 6e4, "mujoco_c_physics_sps": 1.2e5,
+                     "mujoco_c_threads": 2, "env_over_bare_time": 1 / 0.95, "bare_mjx_over_mujoco_c": bare / 1.2e5,
+                     "env_over_mujoco_c": env_sps / 1.2e5, "env_over_mujoco_c_1thread": env_sps / 6e4,
+                     "bare_mjx_over_mujoco_c_1thread": bare / 6e4})
+    result = {"machine": {"cpu": "test cpu", "usable_cores": 2, "memory_gib": 1.0, "system": "test",
+                          "load_average_at_start": [0, 0, 0]},
+              "versions": {"jax": "x", "mujoco": "y"}, "physics": rows,
+              "compile": {"num_envs": 16, "repeats": 1, "env_step_s": 12.0, "training_chunk": "skipped: test"},
+              "memory": {"peak_rss": "skipped: test", "replay": "skipped: test"},
+              "training": {"skipped": "not there"}, "errors": {}}
+    text = run.markdown(result)
+    assert text.count("\n| ") >= 4 and "skipped: test" in text
+    paths = run.plot(result, tmp_path)
+    assert [Path(p).name for p in paths] == ["physics_scaling.png"]
+    assert Path(paths[0]).stat().st_size > 10_000
+
+
+def test_peers_skip_sb3_with_a_message_when_it_is_not_installed():
+    import peers
+
+    missing = peers.sb3_available()
+    if missing is None:
+        pytest.skip("stable-baselines3 is installed here")
+    out = peers.run(quick=True, which=("sb3_ddpg", "sb3_td3"))
+    assert "not installed" in out["sb3_ddpg"]["skipped"] and "peers" in out["sb3_td3"]["skipped"]
+    assert "sb3_ddpg" in out["markdown"]

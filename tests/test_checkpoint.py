@@ -1,0 +1,117 @@
+"""Checkpoints: round trip, bit-for-bit resume with the replay saved, resume without it, config
+mismatch, and clear errors for bad checkpoint directories."""
+
+import json
+import shutil
+
+import jax
+import numpy as np
+import pytest
+
+from bipedjax import load_policy, trainer
+from bipedjax.checkpoint import CheckpointError, load_config
+from bipedjax.config import ConfigError, replace_path
+from trainer_tiny import CHUNK_STEPS, tiny_config
+
+
+def _equal_trees(a, b):
+    la, lb = jax.tree.leaves(a), jax.tree.leaves(b)
+    return len(la) == len(lb) and all(np.array_equal(np.asarray(x), np.asarray(y)) for x, y in zip(la, lb))
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("ckpt")
+    straight = trainer.run(tiny_config(root / "straight", chunks=2), verbose=False)
+    half = trainer.run(tiny_config(root / "half", chunks=1, save_replay=True), verbose=False)
+    return root, straight, half
+
+
+def test_round_trip_same_actions(runs):
+    root, straight, _ = runs
+    obs = np.asarray(straight.state.env_state.obs[1])  # (num_envs, 29) of seed 1
+    policy, config = load_policy(root / "straight" / "seed_1")
+    assert config == tiny_config(root / "straight", chunks=2)
+    assert policy.step == 2 * CHUNK_STEPS
+    expected = straight.fns.learner.policy(trainer.seed_slice(straight.state.agent.actor_params, 1), obs)
+    np.testing.assert_array_equal(policy(obs), expected)
+    assert policy(obs[0]).shape == (6,)
+    np.testing.assert_allclose(policy(obs[0]), expected[0], rtol=1e-6)
+
+
+def test_resume_with_replay_is_bit_for_bit(runs):
+    root, straight, _ = runs
+    resumed_dir = root / "resumed"
+    shutil.copytree(root / "half", resumed_dir)
+    config = tiny_config(resumed_dir, chunks=2, resume=str(resumed_dir), save_replay=True)
+    resumed = trainer.run(config, verbose=False)
+    assert resumed.fns is straight.fns  # the same compiled program, restored carry included
+    assert straight.fns.chunk._cache_size() == 1
+    assert _equal_trees(resumed.state, straight.state)
+    # the log continues: episode numbers go on, no duplicate steps
+    lines = [json.loads(x) for x in (resumed_dir / "seed_0" / "metrics.jsonl").read_text().splitlines()]
+    episodes = [r["episode"] for r in lines if r["kind"] == "episode"]
+    assert episodes == list(range(1, len(episodes) + 1))
+    assert [r["step"] for r in lines if r["kind"] == "log"] == [CHUNK_STEPS, 2 * CHUNK_STEPS]
+
+
+def test_resume_without_replay_refills_the_buffer(runs, tmp_path):
+    root, straight, _ = runs
+    trainer.run(tiny_config(tmp_path, chunks=1), verbose=False)
+    resumed = trainer.run(tiny_config(tmp_path, chunks=2, resume=str(tmp_path)), verbose=False)
+    assert resumed.steps == 2 * CHUNK_STEPS
+    assert int(resumed.state.replay.size[0]) == CHUNK_STEPS  # only the new chunk's transitions
+    assert int(resumed.state.agent.updates[0]) > 0  # learning resumed after the refill
+
+
+def test_config_mismatch_is_refused(runs):
+    root, _, _ = runs
+    config = replace_path(tiny_config(root / "half", chunks=2, resume=str(root / "half")), "agent.actor_lr", 5e-4)
+    with pytest.raises(ConfigError, match="agent.actor_lr"):
+        trainer.run(config, verbose=False)
+
+
+def test_load_config_and_steps(runs):
+    root, _, _ = runs
+    assert load_config(root / "straight").train.num_seeds == 2  # the parent reads seed_0's
+    policy, _ = load_policy(root / "straight" / "seed_0", step=CHUNK_STEPS)
+    assert policy.step == CHUNK_STEPS
+    with pytest.raises(CheckpointError, match="no step 7"):
+        load_policy(root / "straight" / "seed_0", step=7)
+
+
+def test_unfinished_save_leaves_the_last_checkpoint_usable(runs, tmp_path):
+    root, _, _ = runs
+    run_dir = tmp_path / "run"
+    shutil.copytree(root / "straight" / "seed_0", run_dir)
+    broken = run_dir / f"{3 * CHUNK_STEPS}.orbax-checkpoint-tmp-1234567"
+    (broken / "state").mkdir(parents=True)
+    (broken / "state" / "junk").write_bytes(b"\0" * 10)
+    policy, _ = load_policy(run_dir)
+    assert policy.step == 2 * CHUNK_STEPS
+
+
+def test_bad_checkpoint_dirs_name_the_dir(runs, tmp_path):
+    root, _, _ = runs
+    missing = tmp_path / "nope"
+    with pytest.raises(CheckpointError, match=f"{missing}.*does not exist"):
+        load_policy(missing)
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(CheckpointError, match=f"{empty}.*no finished checkpoint"):
+        load_policy(empty)
+    with pytest.raises(CheckpointError, match="seed_0"):
+        load_policy(root / "straight")  # per-seed runs: pass one of them
+    corrupt = tmp_path / "corrupt"
+    shutil.copytree(root / "straight" / "seed_0", corrupt)
+    step_dir = corrupt / str(2 * CHUNK_STEPS) / "state"
+    for f in step_dir.rglob("*"):
+        if f.is_file():
+            f.write_bytes(b"garbage")
+    with pytest.raises(CheckpointError, match=f"{corrupt}.*corrupt"):
+        load_policy(corrupt)
+    shutil.rmtree(corrupt / str(2 * CHUNK_STEPS) / "config")
+    with pytest.raises(CheckpointError, match="missing config"):
+        load_policy(corrupt)
+    with pytest.raises(CheckpointError, match="does not exist"):
+        trainer.run(tiny_config(tmp_path / "r", resume=str(missing)), verbose=False)

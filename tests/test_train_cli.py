@@ -1,0 +1,90 @@
+"""train.py: flat option names, one-line refusals of bad values, and an end-to-end subprocess run."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import train
+from bipedjax import load_policy
+
+ROOT = Path(__file__).resolve().parent.parent
+TINY = ["--num-envs", "2", "--chunk-iterations", "5", "--warmup-steps", "8", "--replay-capacity", "64",
+        "--actor-hidden", "32", "32", "--critic-hidden", "32", "32", "--batch-size", "16",
+        "--env.episode-seconds", "0.25", "--no-progress", "--no-tensorboard"]
+
+
+def test_flat_names_reach_the_config():
+    cfg = train.parse_config(["--num-envs", "8", "--total-steps", "1000", "--ckpt-dir", "runs/x", "--seed", "3",
+                              "--reward", "r1", "--num-seeds", "2", "--noise", "gaussian", "--sigma", "0.3",
+                              "--actor-lr", "1e-4", "--updates-per-step", "4", "--save-replay",
+                              "--randomize.friction-std", "0.2", "--reward.k1", "2.0"])
+    t = cfg.train
+    assert (t.num_envs, t.total_steps, t.ckpt_dir, t.seed, t.num_seeds, t.updates_per_step, t.save_replay) == (
+        8, 1000, "runs/x", 3, 2, 4, True)
+    assert cfg.reward.name == "r1" and cfg.reward.k1 == 2.0
+    assert (cfg.exploration.noise, cfg.exploration.sigma, cfg.agent.actor_lr) == ("gaussian", 0.3, 1e-4)
+    assert cfg.randomize.friction_std == 0.2
+    assert train.parse_config(["--reward=r2"]).reward.name == "r2"
+    dotted = train.parse_config(["--train.num-envs", "4", "--agent.tau=0.01", "--exploration.sigma", "0.2"])
+    assert (dotted.train.num_envs, dotted.agent.tau, dotted.exploration.sigma) == (4, 0.01, 0.2)
+
+
+def test_help_documents_options(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        train.parse_config(["--help"])
+    assert exit_.value.code == 0
+    out = capsys.readouterr().out
+    for flag in ("--num-envs", "--total-steps", "--ckpt-dir", "--seed", "--num-seeds", "--resume", "--noise",
+                 "--sigma", "--actor-lr", "--reward.name", "--env.episode-seconds", "--save-replay"):
+        assert flag in out, flag
+    assert "Number of parallel envs" in out  # field docstrings are the help
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--num-envs", "-3"], "num_envs"),
+    (["--num-envs", "abc"], "--num-envs"),
+    (["--reward", "r9"], "r9"),
+    (["--actor-lr", "nan"], "actor_lr"),
+    (["--reward.k1", "inf"], "k1"),
+    (["--noise", "pink"], "pink"),
+    (["--bogus", "1"], "bogus"),
+    (["--discount", "1.5"], "discount"),
+    (["--actor-hidden", "0"], "actor_hidden"),
+    (["--resume", "/nonexistent/ckpt"], "/nonexistent/ckpt"),
+])
+def test_bad_values_give_one_line_and_exit_2(argv, words, capsys):
+    assert train.main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("train.py: ")
+    assert words in err and "Traceback" not in err
+
+
+def _run(args, **kw):
+    env = {**os.environ, "JAX_PLATFORMS": "cpu",
+           # this subprocess only: a lower LLVM optimization level compiles the tiny program faster
+           "XLA_FLAGS": os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0"}
+    return subprocess.run([sys.executable, str(ROOT / "train.py"), *args], cwd=ROOT, env=env,
+                          capture_output=True, text=True, **kw)
+
+
+def test_bad_value_in_a_real_process():
+    proc = _run(["--num-envs", "0"], timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines()[-1].startswith("train.py: ") and "Traceback" not in proc.stderr
+
+
+def test_smoke_train_then_load(tmp_path):
+    ckpt = tmp_path / "ckpt"
+    proc = _run(TINY + ["--total-steps", "20", "--ckpt-dir", str(ckpt), "--seed", "4", "--reward", "r1"], timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "bytes/transition" in proc.stderr
+    policy, config = load_policy(ckpt)
+    assert config.train.seed == 4 and config.reward.name == "r1" and config.train.num_envs == 2
+    assert policy.step == 20
+    action = np.asarray(policy(np.zeros((3, 29), np.float32)))
+    assert action.shape == (3, 6) and np.all(np.abs(action) <= 1)
+    assert (ckpt / "metrics.jsonl").is_file()
