@@ -131,6 +131,26 @@ def c_initial_states(mj_model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
     return out
 
 
+class quiet_mujoco_warnings:
+    """Count MuJoCo's warnings instead of printing them (and appending to MUJOCO_LOG.TXT): random
+    actions at a weak solver setting make MuJoCo C warn about, and reset, unstable envs."""
+
+    def __init__(self):
+        self.count = 0
+
+    def _warn(self, message):
+        self.count += 1
+
+    def __enter__(self):
+        self._previous = mujoco.get_mju_user_warning()
+        mujoco.set_mju_user_warning(self._warn)
+        return self
+
+    def __exit__(self, *exc):
+        mujoco.set_mju_user_warning(self._previous)
+        return False
+
+
 class CRollout:
     """`mujoco.rollout` of a batch on `nthread` threads with preallocated inputs and outputs."""
 
@@ -146,10 +166,13 @@ class CRollout:
         self.nstep = self.control.shape[1]
         self.state = np.empty((len(qpos), self.nstep, self.initial_state.shape[1]))
         self.physics_steps = len(qpos) * self.nstep
+        self.warnings = 0  # MuJoCo's instability warnings (it resets such an env) over all calls
 
     def __call__(self):
-        self.pool.rollout(self.model, self.datas, self.initial_state, self.control, nstep=self.nstep,
-                          state=self.state)
+        with quiet_mujoco_warnings() as w:
+            self.pool.rollout(self.model, self.datas, self.initial_state, self.control, nstep=self.nstep,
+                              state=self.state)
+        self.warnings += w.count
         return None
 
     def close(self):
@@ -232,6 +255,8 @@ def measure_batch(env: bipedjax.BipedEnv, num_envs: int, steps_per_call: int, re
     finally:
         for close in closers:
             close()
+    if lines.mujoco_c:
+        row["mujoco_c_warnings"] = thunks["mujoco_c"].warnings
     for name, secs in seconds.items():
         sps = physics_steps[name] / common.median(secs)
         row[f"{_key(name)}_physics_sps"] = sps

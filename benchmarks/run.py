@@ -106,6 +106,20 @@ def run_compile(env: bipedjax.BipedEnv, num_envs: int, repeats: int, training_co
     return out
 
 
+def training_compile(result: Dict[str, Any]) -> Dict[str, Any]:
+    """The training chunk's compile seconds, from the training part's rows (one per num_envs)."""
+    training = result.get("training")
+    rows = training.get("rows") if isinstance(training, dict) else None
+    if not rows:
+        reason = training.get("skipped") if isinstance(training, dict) else "the training part did not run"
+        return {"training_chunk": f"skipped: {reason}"}
+    secs = [r["train_compile_s"] for r in rows]
+    return {"training_chunk_s": common.median(secs), "training_chunk_s_all": secs,
+            "training_chunk_num_envs": [r["num_envs"] for r in rows],
+            "training_chunk_iterations": rows[0].get("iterations"),
+            "training_chunk_source": "benchmarks/train_sps.py, one fresh compile per num_envs"}
+
+
 def quick_compile(result: Dict[str, Any]) -> Dict[str, Any]:
     """--quick: compile figures measured by the other parts instead of compiling again."""
     rows = result.get("physics")
@@ -143,62 +157,102 @@ _RSS_WRAPPER = (
 )
 
 
-def run_memory(quick: bool, timeout_s: float) -> Dict[str, Any]:
+class MemoryRun:
     """Peak RSS of `train.py` (default config, a short step budget) in a child process of its own,
-    and the replay buffer's bytes at the default config."""
+    and the replay buffer's bytes at the default config. `start()` launches the child, `result()`
+    waits for it: --quick overlaps it with the other parts (its figure does not depend on load)."""
+
+    def __init__(self, quick: bool, timeout_s: float):
+        self.quick, self.timeout_s = quick, timeout_s
+        self.proc: Optional[subprocess.Popen] = None
+        self.args = short_training_args(quick)
+
+    def start(self) -> "MemoryRun":
+        if TRAIN_PY.exists():
+            self.tmp = tempfile.TemporaryDirectory()
+            cmd = [sys.executable, "-c", _RSS_WRAPPER, sys.executable, str(TRAIN_PY), *self.args,
+                   "--train.ckpt-dir", os.path.join(self.tmp.name, "run")]
+            self.started = time.perf_counter()
+            self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                         cwd=self.tmp.name)
+        return self
+
+    def result(self) -> Dict[str, Any]:
+        out = replay_figures()
+        if self.proc is None:
+            out["peak_rss"] = "skipped: train.py is not there"
+            return out
+        try:
+            stdout, stderr = self.proc.communicate(timeout=max(1.0, self.timeout_s - (time.perf_counter() - self.started)))
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.communicate()
+            out["peak_rss"] = f"failed: train.py ran past {self.timeout_s:.0f} s"
+            return out
+        finally:
+            wall = time.perf_counter() - self.started
+            self.tmp.cleanup()
+        line = [l for l in stdout.splitlines() if l.startswith("MAXRSS_KIB")]
+        if not line or line[-1].split()[2] != "0":
+            code = line[-1].split()[2] if line else "?"
+            out["peak_rss"] = f"failed: train.py exited with {code}: {stderr[-800:]}"
+            return out
+        out.update({"peak_rss_bytes": int(line[-1].split()[1]) * 1024, "train_args": self.args, "train_wall_s": wall})
+        return out
+
+
+def replay_figures() -> Dict[str, Any]:
+    """The replay buffer's bytes at the default config (from the trainer's buffer, not allocated)."""
     out: Dict[str, Any] = {}
     trainer = _import_optional("bipedjax.trainer")
-    if trainer is not None:
-        try:
-            fns = trainer.make_train(default_training_config(quick=False))
-            out["replay_bytes"] = int(fns.buffer.nbytes)
-            out["replay_bytes_per_transition"] = int(fns.buffer.bytes_per_transition)
-            out["replay_capacity"] = int(fns.buffer.nbytes // max(1, fns.buffer.bytes_per_transition))
-        except Exception as err:
-            out["replay"] = f"failed: {type(err).__name__}: {err}"
-    else:
+    if trainer is None:
         out["replay"] = "skipped: bipedjax.trainer is not there"
-    if not TRAIN_PY.exists():
-        out["peak_rss"] = "skipped: train.py is not there"
         return out
-    args = short_training_args(quick)
-    with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, "-c", _RSS_WRAPPER, sys.executable, str(TRAIN_PY), *args,
-               "--train.ckpt-dir", os.path.join(tmp, "run")]
-        start = time.perf_counter()
-        try:
-            p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s, cwd=common.REPO)
-        except subprocess.TimeoutExpired:
-            out["peak_rss"] = f"failed: train.py ran past {timeout_s:.0f} s"
-            return out
-        wall = time.perf_counter() - start
-    line = [l for l in p.stdout.splitlines() if l.startswith("MAXRSS_KIB")]
-    if not line or line[-1].split()[2] != "0":
-        out["peak_rss"] = f"failed: train.py exited with {line[-1].split()[2] if line else '?'}: {p.stderr[-800:]}"
-        return out
-    out.update({"peak_rss_bytes": int(line[-1].split()[1]) * 1024, "train_args": args, "train_wall_s": wall})
+    try:
+        from bipedjax.config import Config
+
+        cfg = Config()
+        fns = trainer.make_train(cfg)
+        out["replay_bytes"] = int(fns.buffer.nbytes) * cfg.train.num_seeds
+        out["replay_bytes_per_transition"] = int(fns.buffer.bytes_per_transition)
+        out["replay_capacity"] = int(fns.buffer.capacity)
+    except Exception as err:
+        out["replay"] = f"failed: {type(err).__name__}: {err}"
     return out
 
 
 def short_training_args(quick: bool) -> List[str]:
-    """A short run at the default config: a few chunks past warm-up (the buffer is allocated in
-    full at start, so its peak memory is the run's)."""
+    """A short run at the default config: warm-up and two learning chunks (the replay buffer is
+    allocated in full at the start, so the run's memory is reached early). --quick: tiny."""
+    from bipedjax.config import Config
+
+    t = Config().train
     if quick:
-        return ["--train.num-envs", "16", "--train.total-steps", "2048"]
-    return ["--train.total-steps", str(200_000)]
+        return ["--train.num-envs", "4", "--train.chunk-iterations", "10", "--train.warmup-steps", "40",
+                "--train.total-steps", "80", "--train.replay-capacity", "4096", "--no-progress",
+                "--no-tensorboard"]
+    total = t.warmup_steps + 2 * t.num_envs * t.chunk_iterations
+    return ["--train.total-steps", str(total), "--no-progress"]
 
 
 # ---------------------------------------------------------------------------------------------
 # training and peers (other engineers' code, used when it is there)
 # ---------------------------------------------------------------------------------------------
+TRAINING_NUM_ENVS = (64, 256, 1024, 4096)
+
+
 def run_training(quick: bool) -> Dict[str, Any]:
+    """benchmarks/train_sps.py (the trainer engineer's): training vs env-only agent steps/s, per
+    num_envs at the default updates per step; the ratio is the physics share of training time."""
     train_sps = _import_optional("train_sps")
     if train_sps is None:
         return {"skipped": "benchmarks/train_sps.py is not there yet"}
     fn = getattr(train_sps, "benchmark", None)
     if fn is None:
         return {"skipped": "benchmarks/train_sps.py has no benchmark(quick=...) function"}
-    return fn(quick=quick)
+    if quick:
+        return fn(quick=True, num_envs=(16,))
+    return fn(quick=False, num_envs=TRAINING_NUM_ENVS)
 
 
 def run_peers(quick: bool) -> Dict[str, Any]:
@@ -240,8 +294,9 @@ def markdown(result: Dict[str, Any]) -> str:
         out += ["## Compile", "", f"- env step (`jax.jit(jax.vmap(env.step))`, {c['num_envs']} envs): "
                 f"{c['env_step_s']:.1f} s (median of {c['repeats']})"]
         if "training_chunk_s" in c:
-            out.append(f"- training chunk ({c['training_num_envs']} envs, {c['training_chunk_iterations']} iterations): "
-                       f"{c['training_chunk_s']:.1f} s (median of {c['repeats']})")
+            out.append(f"- training chunk ({c['training_chunk_iterations']} iterations; num_envs "
+                       f"{', '.join(map(str, c['training_chunk_num_envs']))}): {c['training_chunk_s']:.1f} s (median; "
+                       f"each {', '.join(f'{x:.0f}' for x in c['training_chunk_s_all'])} s)")
         else:
             out.append(f"- training chunk: {c.get('training_chunk')}")
         out.append("")
@@ -258,7 +313,17 @@ def markdown(result: Dict[str, Any]) -> str:
         else:
             out.append(f"- replay buffer: {mem.get('replay')}")
         out.append("")
-    for part in ("training", "peers"):
+    t = result.get("training")
+    if isinstance(t, dict) and t.get("rows"):
+        out += ["## Training (DDPG, default config)", "",
+                "Agent steps/s of the trainer's chunk (act, step, store, learn) against the env alone on "
+                "random actions, timed interleaved; the ratio train/env is the physics share of training time.", "",
+                common.markdown_table(
+                    ["num_envs", "updates/step", "env alone steps/s", "training steps/s", "updates/s",
+                     "train / env", "compile s (train)"],
+                    [[r["num_envs"], r["updates_per_step"], r["env_sps"], r["train_sps"], r["updates_per_s"],
+                      r["ratio"], r["train_compile_s"]] for r in t["rows"]]), ""]
+    for part in (("training",) if not (isinstance(t, dict) and t.get("rows")) else ()) + ("peers",):
         p = result.get(part)
         if isinstance(p, dict):
             out += [f"## {part.capitalize()}", ""]
@@ -382,15 +447,19 @@ def main(argv: Optional[Sequence[str]] = None) -> Dict[str, Any]:
             common.log(traceback.format_exc())
         seconds[name] = time.perf_counter() - start
 
+    if "memory" in args.parts and quick:
+        memory = MemoryRun(quick, timeout_s=300).start()  # alongside the others: RSS is load-free
+    elif "memory" in args.parts:
+        memory = MemoryRun(quick, timeout_s=900)
     part("physics", lambda: run_physics(env, num_envs, steps, repeats))
-    if quick:
-        # small and fast: the env step's compile is taken from the physics part (a chunk of env
-        # steps compiles in about the time of one step), the training chunk's from the training part
-        part("compile", lambda: quick_compile(result))
-    else:
-        part("compile", lambda: run_compile(env, 1024, 3, default_training_config(quick)))
-    part("memory", lambda: run_memory(quick, timeout_s=300 if quick else 900))
     part("training", lambda: run_training(quick))
+    # The training part compiles the trainer's chunk once per num_envs: its compile seconds are
+    # taken from there rather than compiled again. --quick also takes the env step's from the
+    # physics part (a lax.scan of env steps compiles in about the time of one step).
+    part("compile", lambda: quick_compile(result) if quick else run_compile(env, 1024, 3, with_training=False))
+    if "compile" in result:
+        result["compile"].update(training_compile(result))
+    part("memory", lambda: (memory if memory.proc is not None or quick else memory.start()).result())
     part("peers", lambda: run_peers(quick))
     result["errors"] = errors
     result["part_seconds"] = seconds

@@ -70,7 +70,8 @@ def c_final_qpos(mj_model: mujoco.MjModel, qpos0: np.ndarray, actions: np.ndarra
     """qpos after rolling out `actions` (steps, num_envs, nu) from `qpos0` in MuJoCo C."""
     runner = env_sps.CRollout(mj_model, qpos0, actions, substeps)
     try:
-        runner()
+        with env_sps.quiet_mujoco_warnings():
+            runner()
         final = runner.state[:, -1]
     finally:
         runner.close()
@@ -84,7 +85,8 @@ def c_blowup_fraction(mj_model: mujoco.MjModel, qpos0: np.ndarray, actions: np.n
     by MuJoCo itself (it resets the data, time included, on a huge acceleration)."""
     runner = env_sps.CRollout(mj_model, qpos0, actions, substeps)
     try:
-        runner()
+        with env_sps.quiet_mujoco_warnings():
+            runner()
         states = runner.state  # (num_envs, nstep, nstate): time, qpos, qvel, ...
     finally:
         runner.close()

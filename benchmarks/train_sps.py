@@ -21,7 +21,6 @@ from interleaved rounds, is what to read.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import sys

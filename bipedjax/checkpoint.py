@@ -34,7 +34,6 @@ which the trainer refills with `train.warmup_steps` of random actions before lea
 from __future__ import annotations
 
 import dataclasses
-import json
 import logging
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, Tuple
@@ -199,7 +198,9 @@ def _abstract(tree):
 
 def _refill_empty(template, restored):
     """Put the zero-size leaves that `save` left out back, from the template's shapes."""
-    is_none = lambda x: x is None  # noqa: E731
+    def is_none(x):
+        return x is None
+
     leaves, treedef = jax.tree.flatten(template, is_leaf=is_none)
     got = jax.tree.flatten(restored, is_leaf=is_none)[0]
     if len(got) != len(leaves):

@@ -455,7 +455,7 @@ def run(config: Config, *, verbose: bool = True) -> RunResult:
         f"{t.updates_per_step} update(s) of {config.agent.batch_size} per iteration; run dir "
         f"{dirs[0] if len(dirs) == 1 else Path(t.ckpt_dir) / 'seed_<k>'}")
 
-    resume_step, host_states = None, [dict() for _ in dirs]
+    resume_step, host_states = None, [{} for _ in dirs]
     if t.resume is not None:
         ts, resume_step, host_states = checkpoint.restore_run(config, Path(t.resume), fns)
         iteration = resume_step // steps_per_iteration

@@ -105,6 +105,6 @@ def test_gradient_clipping_uses_the_global_norm():
     learner = DDPG(dataclasses.replace(CFG, grad_clip=0.5), OBS, ACT)
     params = learner.init(jax.random.PRNGKey(10)).critic_params
     grads = jax.tree.map(lambda x: 1e3 * jnp.ones_like(x), params)
-    _, (clip_state, adam_state) = learner.critic_opt.update(grads, learner.critic_opt.init(params), params)
+    _, (_, adam_state) = learner.critic_opt.update(grads, learner.critic_opt.init(params), params)
     # Adam's first moment after one step is (1 - b1) x the clipped gradient, of global norm 0.5
     np.testing.assert_allclose(optax.tree.norm(adam_state[0].mu), 0.1 * 0.5, rtol=1e-5)

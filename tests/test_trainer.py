@@ -86,7 +86,10 @@ def test_transitions_store_final_obs_and_termination_only(first_run):
     finished = np.concatenate([m1.finished, m2.finished])[:, 0]  # (10, num_envs), seed 0
     terminated = np.concatenate([m1.terminated, m2.terminated])[:, 0]
     data = jax.tree.map(lambda x: np.asarray(x[0]), state.replay.data)
-    row = lambda it, env: it * NUM_ENVS + env  # noqa: E731  (capacity 64 > 20 rows: no wrap yet)
+
+    def row(it, env):  # capacity 64 > 20 rows: no wrap yet
+        return it * NUM_ENVS + env
+
     reset_obs = np.asarray(state.env_state.obs[0])
     assert finished.any()
     for it in range(2 * CHUNK):
