@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import inspect
 import os
 import sys
 import tempfile
@@ -63,7 +64,8 @@ def evaluate_policy(policy: Callable[[np.ndarray], np.ndarray], episodes: int, s
     env = BipedEnv(config)
     keys = jax.random.split(jax.random.PRNGKey(seed), episodes)
     start = time.perf_counter()
-    rollout = evaluate.rollout_mujoco(config, env, policy, keys)
+    kwargs = {"param_scale": {}} if "param_scale" in inspect.signature(evaluate.rollout_mujoco).parameters else {}
+    rollout = evaluate.rollout_mujoco(config, env, policy, keys, **kwargs)  # param_scale {}: as drawn
     stats = analysis.episode_stats(rollout)
     return {
         "episodes": episodes,
@@ -126,7 +128,7 @@ def _small_training(cfg: Config) -> Config:
 # ---------------------------------------------------------------------------------------------
 # brax SAC
 # ---------------------------------------------------------------------------------------------
-def brax_sac(wall_s: float, quick: bool, eval_every_s: float = 15.0) -> Dict[str, Any]:
+def brax_sac(wall_s: float, quick: bool) -> Dict[str, Any]:
     from brax.training.agents.sac import checkpoint as sac_checkpoint
     from brax.training.agents.sac import networks as sac_networks
     from brax.training.agents.sac import train as sac
@@ -138,15 +140,16 @@ def brax_sac(wall_s: float, quick: bool, eval_every_s: float = 15.0) -> Dict[str
     if quick:
         settings = dict(num_envs=8, batch_size=32, min_replay_size=64, max_replay_size=4096,
                         grad_updates_per_step=1, num_eval_envs=2, hidden=(32, 32), episode_length=40,
-                        expected_sps=2000)
+                        epoch_steps=512, max_sps=4000)
     else:
         settings = dict(num_envs=128, batch_size=256, min_replay_size=8192, max_replay_size=1_000_000,
-                        grad_updates_per_step=8, num_eval_envs=16, hidden=(256, 256),
-                        episode_length=cfg.env.episode_steps, expected_sps=6000)
-    # brax counts in steps, not seconds: plan enough steps for the budget at a generous speed,
-    # with an evaluation (and checkpoint) every `eval_every_s`, and stop at the first past it.
-    num_evals = max(2, int(wall_s / eval_every_s) + 1)
-    num_timesteps = int(settings["expected_sps"] * wall_s * 2)
+                        grad_updates_per_step=8, num_eval_envs=2, hidden=(256, 256),
+                        episode_length=cfg.env.episode_steps, epoch_steps=16_384, max_sps=20_000)
+    # brax counts in steps, not seconds: plan more steps than the budget can take (max_sps), in
+    # epochs of `epoch_steps` each followed by an evaluation and a checkpoint, and stop at the
+    # first evaluation past the budget.
+    num_timesteps = int(settings["max_sps"] * wall_s) + settings["min_replay_size"]
+    num_evals = max(2, num_timesteps // settings["epoch_steps"])
     progress = []
     start = time.perf_counter()
 
@@ -175,10 +178,17 @@ def brax_sac(wall_s: float, quick: bool, eval_every_s: float = 15.0) -> Dict[str
     act = jax.jit(lambda obs: inference(obs, jax.random.PRNGKey(0))[0])
     trained = [p for p in progress if p["step"] > 0]
     first = progress[0] if progress else {"wall_s": float("nan")}
-    sps = float(np.nanmedian([p["training_sps"] for p in trained])) if trained else float("nan")
+    if len(trained) >= 2:  # steps per wall second between evaluations after the first epoch
+        # (whose time holds the training program's compile), evaluations included
+        sps = (trained[-1]["step"] - trained[0]["step"]) / (trained[-1]["wall_s"] - trained[0]["wall_s"])
+    else:
+        sps = trained[0]["training_sps"] if trained else float("nan")
     return {
-        "settings": {k: v for k, v in settings.items() if k != "expected_sps"} | {"hidden": list(settings["hidden"])},
-        "compile_s": first["wall_s"],  # to the first (untrained) evaluation: compile of both programs
+        "settings": {k: v for k, v in settings.items() if k != "max_sps"} | {"hidden": list(settings["hidden"])},
+        # to the first (untrained) evaluation: prefill, evaluator and init; the training epoch
+        # compiles inside the first epoch, estimated as that epoch's time beyond the later speed
+        "compile_s": first["wall_s"] + (max(0.0, trained[0]["wall_s"] - first["wall_s"] - trained[0]["step"] / sps)
+                                        if trained and np.isfinite(sps) and sps > 0 else 0.0),
         "wall_s": wall, "agent_steps": trained[-1]["step"] if trained else 0, "agent_sps": sps,
         "progress": progress,
         "policy": lambda obs: np.asarray(act(jnp.asarray(obs, jnp.float32))),

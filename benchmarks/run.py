@@ -43,7 +43,6 @@ import common  # noqa: E402
 import env_sps  # noqa: E402
 
 import jax  # noqa: E402
-import numpy as np  # noqa: E402
 
 import bipedjax  # noqa: E402
 
@@ -74,36 +73,15 @@ def run_physics(env: bipedjax.BipedEnv, num_envs: Sequence[int], steps: int, rep
 # ---------------------------------------------------------------------------------------------
 # compile
 # ---------------------------------------------------------------------------------------------
-def run_compile(env: bipedjax.BipedEnv, num_envs: int, repeats: int, training_config=None,
-                with_training: bool = True) -> Dict[str, Any]:
-    """Seconds to trace + compile the env step (a fresh `jax.jit` each time) and the training chunk."""
+def run_compile(env: bipedjax.BipedEnv, num_envs: int, repeats: int) -> Dict[str, Any]:
+    """Seconds to trace + compile the env step `jax.jit(jax.vmap(env.step))`, a fresh jit each time."""
     states = env_sps.standing_states(env, num_envs)
     actions = env_sps.random_actions(num_envs, 1)[0]
     env_s = []
     for _ in range(repeats):
         _, s = env_sps.compile_timed(jax.jit(jax.vmap(env.step)), states, actions)
         env_s.append(s)
-    out: Dict[str, Any] = {"num_envs": num_envs, "repeats": repeats, "env_step_s": common.median(env_s),
-                           "env_step_s_all": env_s}
-    trainer = _import_optional("bipedjax.trainer") if with_training else None
-    if trainer is None:
-        out["training_chunk"] = "skipped: " + ("bipedjax.trainer is not there" if with_training else "not asked for")
-        return out
-    try:
-        cfg = training_config if training_config is not None else default_training_config(quick=False)
-        chunk_s = []
-        for _ in range(repeats):
-            fns = trainer.make_train(cfg)
-            ts = fns.init(trainer.seed_keys(cfg))
-            _, s = env_sps.compile_timed(fns.chunk, ts)
-            chunk_s.append(s)
-        out.update({"training_chunk_s": common.median(chunk_s), "training_chunk_s_all": chunk_s,
-                    "training_num_envs": cfg.train.num_envs,
-                    "training_chunk_iterations": cfg.train.chunk_iterations})
-    except Exception as err:  # the trainer is another engineer's moving target: report, don't die
-        out["training_chunk"] = f"failed: {type(err).__name__}: {err}"
-        common.log(traceback.format_exc())
-    return out
+    return {"num_envs": num_envs, "repeats": repeats, "env_step_s": common.median(env_s), "env_step_s_all": env_s}
 
 
 def training_compile(result: Dict[str, Any]) -> Dict[str, Any]:
@@ -124,26 +102,11 @@ def quick_compile(result: Dict[str, Any]) -> Dict[str, Any]:
     """--quick: compile figures measured by the other parts instead of compiling again."""
     rows = result.get("physics")
     if not isinstance(rows, list):
-        return run_compile(bipedjax.BipedEnv(), 16, 1, with_training=False)
+        return run_compile(bipedjax.BipedEnv(), 16, 1)
     r = rows[-1]
     return {"num_envs": r["num_envs"], "repeats": 1, "env_step_s": r["env_compile_s"],
             "env_step_s_all": [r["env_compile_s"]],
-            "source": "the physics part's env chunk (a lax.scan of env steps)",
-            "training_chunk": "quick: see the training part's compile figure"}
-
-
-def default_training_config(quick: bool):
-    """The trainer's default config; for --quick, small (few envs, short chunks, small buffer)."""
-    from bipedjax.config import Config, replace_path
-
-    cfg = Config()
-    if quick:
-        for path, value in (("train.num_envs", 16), ("train.chunk_iterations", 4)):
-            try:
-                cfg = replace_path(cfg, path, value)
-            except Exception:
-                pass
-    return cfg
+            "source": "the physics part's env chunk (a lax.scan of env steps)"}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -456,11 +419,14 @@ def main(argv: Optional[Sequence[str]] = None) -> Dict[str, Any]:
     # The training part compiles the trainer's chunk once per num_envs: its compile seconds are
     # taken from there rather than compiled again. --quick also takes the env step's from the
     # physics part (a lax.scan of env steps compiles in about the time of one step).
-    part("compile", lambda: quick_compile(result) if quick else run_compile(env, 1024, 3, with_training=False))
+    part("compile", lambda: quick_compile(result) if quick else run_compile(env, 1024, 3))
     if "compile" in result:
         result["compile"].update(training_compile(result))
     part("memory", lambda: (memory if memory.proc is not None or quick else memory.start()).result())
     part("peers", lambda: run_peers(quick))
+    if quick:
+        result["note"] = ("--quick: a smoke run of every part at tiny sizes; its timings are not figures "
+                          "(the memory part's train.py runs alongside the other parts)")
     result["errors"] = errors
     result["part_seconds"] = seconds
     result["total_seconds"] = time.perf_counter() - t0
