@@ -353,8 +353,11 @@ class TrainConfig:
     steps); the budget is rounded up to whole chunks of chunk_iterations iterations.
     """
 
-    num_envs: int = 256
-    """Number of parallel envs (each iteration steps all of them once)."""
+    num_envs: int = 64
+    """Number of parallel envs (each iteration steps all of them once). 64 with 4 updates per
+    iteration gives DDPG one update per 16 new transitions: on 2 CPU cores a 2M-step run then makes
+    ~125k updates, which taught the default r3 a forward shuffle (benchmarks/results/walking.md);
+    256 envs with 1 update per iteration steps faster but makes only ~8k updates and does not learn."""
     total_steps: int = 2_000_000
     """Training budget in agent steps summed over all envs (rounded up to whole chunks)."""
     seed: int = 0
@@ -362,7 +365,7 @@ class TrainConfig:
     num_seeds: int = 1
     """Independent agents trained at once, vmapped in one compiled program; each has its own logs
     and checkpoints in <ckpt_dir>/seed_<k>/ when more than one."""
-    updates_per_step: int = 1
+    updates_per_step: int = 4
     """Gradient updates (critic, actor, targets) per iteration, i.e. per num_envs agent steps."""
     warmup_steps: int = 25_600
     """Agent steps (summed over envs) of uniform random actions, without updates, that fill the
