@@ -211,11 +211,16 @@ def sb3_available() -> Optional[str]:
 def sb3(algo: str, wall_s: float, quick: bool) -> Dict[str, Any]:
     import gymnasium
     import stable_baselines3 as sb
+    import torch
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.noise import OrnsteinUhlenbeckActionNoise
 
     import bipedjax.gym  # noqa: F401  (registers bipedjax/Biped-v0)
 
+    # One torch thread: on this 2-core machine, shared with JAX's threads and other jobs, torch's
+    # default of one thread per core made a 400/300 batch-256 update 35x slower (542 vs 15 ms).
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
     env = gymnasium.make("bipedjax/Biped-v0")
     dt = Config().env.control_dt
     # The MathWorks OU noise (mean attraction 1, std 0.1 per sqrt(s)) in SB3's discretization.
@@ -236,12 +241,15 @@ def sb3(algo: str, wall_s: float, quick: bool) -> Dict[str, Any]:
             return time.perf_counter() - self.start < wall_s
 
     cb = WallClock()
-    model.learn(total_timesteps=10**9, callback=cb)
+    try:
+        model.learn(total_timesteps=10**9, callback=cb)
+    finally:
+        torch.set_num_threads(threads)
     wall = time.perf_counter() - cb.start
     steps = int(model.num_timesteps)
     env.close()
     return {
-        "settings": {"num_envs": 1, "hidden": hidden, "batch_size": kwargs["batch_size"],
+        "settings": {"num_envs": 1, "hidden": hidden, "batch_size": kwargs["batch_size"], "torch_threads": 1,
                      "learning_starts": kwargs["learning_starts"], "updates_per_step": 1},
         "compile_s": 0.0, "wall_s": wall, "agent_steps": steps, "agent_sps": steps / wall,
         "updates": max(0, steps - kwargs["learning_starts"]),

@@ -345,10 +345,15 @@ def plot(result: Dict[str, Any], out_dir: Path) -> List[str]:
     trows = training.get("rows") if isinstance(training, dict) else None
     if trows and all("num_envs" in r for r in trows):
         fig, ax = plt.subplots(figsize=(6.5, 4.6))
-        keys = [k for k in trows[0] if k.endswith("_sps") or k.endswith("per_s")]
-        for i, k in enumerate(keys):
-            ax.plot([r["num_envs"] for r in trows], [r.get(k) for r in trows], "o-", color=f"C{i}", label=k)
-        ax.set(xscale="log", yscale="log", xlabel="num_envs", ylabel="per second", title="Training throughput")
+        labels = {"env_sps": "env alone, agent steps/s", "train_sps": "training, agent steps/s",
+                  "updates_per_s": "training, gradient updates/s"}
+        n = [r["num_envs"] for r in trows]
+        for i, (k, label) in enumerate(labels.items()):
+            if k in trows[0]:
+                ax.plot(n, [r.get(k) for r in trows], "o-", color=f"C{i}", label=label)
+        ax.set(xscale="log", yscale="log", xlabel="num_envs", ylabel="per second",
+               title="DDPG training throughput (default config)")
+        ax.set_xticks(n, [str(x) for x in n])
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
         fig.tight_layout()
