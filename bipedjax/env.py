@@ -54,6 +54,10 @@ def load_model(config: Config) -> mujoco.MjModel:
     return mj_model
 
 
+_RESET_FIELDS = ("qpos", "qvel", "qacc_warmstart", "ctrl", "time")
+"""The MJX data fields a reset writes: what the next mjx.step reads rather than recomputes."""
+
+
 class BipedEnv(brax_base.Env):
     """The paper's biped on MJX. `BipedEnv()` uses the default `Config`."""
 
@@ -174,32 +178,30 @@ class BipedEnv(brax_base.Env):
         return qpos, z0
 
     def _reset_data(self, data: mjx.Data, qpos: jax.Array) -> mjx.Data:
-        # Only the state that the next mjx.step reads is reset; everything else it recomputes.
+        # Only the state that the next mjx.step reads (_RESET_FIELDS) is reset; it recomputes the rest.
         return data.replace(
             qpos=qpos, qvel=jnp.zeros_like(data.qvel), qacc_warmstart=jnp.zeros_like(data.qacc_warmstart),
             ctrl=jnp.zeros_like(data.ctrl), time=jnp.zeros_like(data.time))
 
     def _reset_finished(self, state: State, finished: jax.Array) -> State:
         rng, reset_key = jax.random.split(state.info["rng"])
-        fresh = self.reset(reset_key)
+        params, qpos, z0, obs, _ = self.draw_episode(reset_key)
 
         def pick(new, old):
             return jnp.where(finished, new, old)
 
         data = state.pipeline_state
-        data = data.replace(
-            qpos=pick(fresh.pipeline_state.qpos, data.qpos), qvel=pick(fresh.pipeline_state.qvel, data.qvel),
-            qacc_warmstart=pick(fresh.pipeline_state.qacc_warmstart, data.qacc_warmstart),
-            ctrl=pick(fresh.pipeline_state.ctrl, data.ctrl), time=pick(fresh.pipeline_state.time, data.time))
+        fresh = self._reset_data(data, qpos)
+        data = data.replace(**{f: pick(getattr(fresh, f), getattr(data, f)) for f in _RESET_FIELDS})
         info = {
             **state.info,
             "rng": rng,
-            "params": jax.tree.map(pick, fresh.info["params"], state.info["params"]),
-            "z0": pick(fresh.info["z0"], state.info["z0"]),
-            "prev_action": pick(fresh.info["prev_action"], state.info["prev_action"]),
-            "step": pick(fresh.info["step"], state.info["step"]),
+            "params": jax.tree.map(pick, params, state.info["params"]),
+            "z0": pick(z0, state.info["z0"]),
+            "prev_action": pick(jnp.zeros_like(state.info["prev_action"]), state.info["prev_action"]),
+            "step": pick(jnp.zeros_like(state.info["step"]), state.info["step"]),
         }
-        return state.replace(pipeline_state=data, obs=pick(fresh.obs, state.obs), info=info)
+        return state.replace(pipeline_state=data, obs=pick(obs, state.obs), info=info)
 
     @staticmethod
     def _metrics(terms, nonfinite):
