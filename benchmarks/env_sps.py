@@ -217,8 +217,11 @@ class Lines:
 
 
 def measure_batch(env: bipedjax.BipedEnv, num_envs: int, steps_per_call: int, repeats: int,
-                  lines: Lines = Lines(), nthread: Optional[int] = None, seed: int = 0) -> Dict[str, object]:
-    """One row: physics and agent steps/s of each line at this batch, timed interleaved."""
+                  lines: Lines = Lines(), nthread: Optional[int] = None, seed: int = 0,
+                  keep: Optional[Dict[str, object]] = None) -> Dict[str, object]:
+    """One row: physics and agent steps/s of each line at this batch, timed interleaved.
+    `keep`, when given, receives the env line's compiled program and its arguments (`program`,
+    `states`, `actions`), for a caller that times the same program again."""
     substeps = env.config.env.substeps
     states = standing_states(env, num_envs, seed)
     actions = random_actions(num_envs, steps_per_call, seed + 1)
@@ -237,6 +240,8 @@ def measure_batch(env: bipedjax.BipedEnv, num_envs: int, steps_per_call: int, re
         env_c, row["env_compile_s"] = compile_timed(make_env_chunk(env), states, actions)
         thunks["env"] = lambda: env_c(states, actions)
         physics_steps["env"] = mjx_steps
+        if keep is not None:
+            keep.update(program=env_c, states=states, actions=actions, compile_s=row["env_compile_s"])
     qpos = np.asarray(states.pipeline_state.qpos, np.float64)
     actions_np = np.asarray(actions)
     if lines.mujoco_c:

@@ -82,17 +82,25 @@ def evaluate_policy(policy: Callable[[np.ndarray], np.ndarray], episodes: int, s
 # ---------------------------------------------------------------------------------------------
 # Our DDPG
 # ---------------------------------------------------------------------------------------------
-def bipedjax_ddpg(wall_s: float, quick: bool) -> Dict[str, Any]:
+def bipedjax_ddpg(wall_s: float, quick: bool, prepared: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
+    """`prepared`: an already compiled training program (`cfg`, `fns`, `chunk`, `ts`,
+    `compile_s`, as benchmarks/train_sps.py's `keep` gives it) to train on instead of compiling
+    one: run.py --quick hands over the training part's, so that its two-minute budget does not
+    pay the same compile twice. Its compile seconds count against the wall budget as usual."""
     from bipedjax import trainer
 
-    cfg = Config()
-    if quick:
-        cfg = _small_training(cfg)
-    start = time.perf_counter()
-    fns = trainer.make_train(cfg)
-    ts = fns.init(trainer.seed_keys(cfg))
-    chunk = fns.chunk.lower(ts).compile()
-    compile_s = time.perf_counter() - start
+    if prepared is not None:
+        cfg, fns, chunk, ts, compile_s = (prepared[k] for k in ("cfg", "fns", "chunk", "ts", "compile_s"))
+        start = time.perf_counter() - compile_s
+    else:
+        cfg = Config()
+        if quick:
+            cfg = _small_training(cfg)
+        start = time.perf_counter()
+        fns = trainer.make_train(cfg)
+        ts = fns.init(trainer.seed_keys(cfg))
+        chunk = fns.chunk.lower(ts).compile()
+        compile_s = time.perf_counter() - start
     per_chunk = cfg.train.num_envs * cfg.train.chunk_iterations
     steps, train_start = 0, time.perf_counter()
     while True:
@@ -258,14 +266,18 @@ def sb3(algo: str, wall_s: float, quick: bool) -> Dict[str, Any]:
 
 
 # ---------------------------------------------------------------------------------------------
+PEERS = ("bipedjax_ddpg", "brax_sac", "sb3_ddpg", "sb3_td3")
+
+
 def run(quick: bool = False, wall_s: Optional[float] = None, episodes: Optional[int] = None,
-        which: Sequence[str] = ("bipedjax_ddpg", "brax_sac", "sb3_ddpg", "sb3_td3")) -> Dict[str, Any]:
-    wall_s = wall_s if wall_s is not None else (5.0 if quick else 150.0)
-    episodes = episodes or (2 if quick else 8)
+        which: Sequence[str] = PEERS, prepared_ddpg: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
+    """Train and evaluate each peer in `which`; `prepared_ddpg`: see `bipedjax_ddpg`."""
+    wall_s = wall_s if wall_s is not None else (2.0 if quick else 150.0)
+    episodes = episodes or (1 if quick else 8)
     out: Dict[str, Any] = {"wall_budget_s": wall_s, "eval_episodes": episodes,
                            "evaluator": "evaluate.rollout_mujoco (C engine), Config() task, deterministic policy"}
     missing = sb3_available()
-    runners = {"bipedjax_ddpg": lambda: bipedjax_ddpg(wall_s, quick), "brax_sac": lambda: brax_sac(wall_s, quick),
+    runners = {"bipedjax_ddpg": lambda: bipedjax_ddpg(wall_s, quick, prepared_ddpg), "brax_sac": lambda: brax_sac(wall_s, quick),
                "sb3_ddpg": lambda: sb3("ddpg", wall_s, quick), "sb3_td3": lambda: sb3("td3", wall_s, quick)}
     for name in which:
         if name.startswith("sb3") and missing:
@@ -301,7 +313,7 @@ def _missing_module(name: str) -> bool:
 
 def markdown(out: Dict[str, Any]) -> str:
     rows = []
-    for name in ("bipedjax_ddpg", "brax_sac", "sb3_ddpg", "sb3_td3"):
+    for name in PEERS:
         r = out.get(name)
         if r is None:
             continue
@@ -320,9 +332,9 @@ def markdown(out: Dict[str, Any]) -> str:
 
 def main(argv: Optional[Sequence[str]] = None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--wall", type=float, default=None, help="wall-clock seconds per trainer (default 150, quick 5)")
-    p.add_argument("--episodes", type=int, default=None, help="evaluation episodes (default 8, quick 2)")
-    p.add_argument("--only", nargs="+", default=None, choices=["bipedjax_ddpg", "brax_sac", "sb3_ddpg", "sb3_td3"])
+    p.add_argument("--wall", type=float, default=None, help="wall-clock seconds per trainer (default 150, quick 2)")
+    p.add_argument("--episodes", type=int, default=None, help="evaluation episodes (default 8, quick 1)")
+    p.add_argument("--only", nargs="+", default=None, choices=list(PEERS))
     p.add_argument("--quick", action="store_true")
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import json
 import os
 import subprocess
 import sys
@@ -55,12 +56,14 @@ RESULTS_DIR = Path(__file__).resolve().parent / "results"
 # ---------------------------------------------------------------------------------------------
 # physics
 # ---------------------------------------------------------------------------------------------
-def run_physics(env: bipedjax.BipedEnv, num_envs: Sequence[int], steps: int, repeats: int) -> List[Dict[str, Any]]:
+def run_physics(env: bipedjax.BipedEnv, num_envs: Sequence[int], steps: int, repeats: int,
+                keep: Optional[Dict[str, Any]] = None) -> List[Dict[str, Any]]:
+    """`keep` receives the last batch's compiled env program (see env_sps.measure_batch)."""
     rows = []
     lines = env_sps.Lines(bare_mjx=True, env=True, mujoco_c=True, mj_step=True)
     for n in num_envs:
         common.log(f"[physics] num_envs {n} ...")
-        row = env_sps.measure_batch(env, n, steps, repeats, lines)
+        row = env_sps.measure_batch(env, n, steps, repeats, lines, keep=keep)
         c1 = row["mujoco_c_1thread_physics_sps"]
         for name in ("bare_mjx", "env", "mujoco_c"):
             row[f"{name}_over_mujoco_c_1thread"] = row[f"{name}_physics_sps"] / c1
@@ -204,9 +207,12 @@ def short_training_args(quick: bool) -> List[str]:
 TRAINING_NUM_ENVS = (64, 256, 1024, 4096)
 
 
-def run_training(quick: bool) -> Dict[str, Any]:
+def run_training(quick: bool, keep: Optional[Dict[str, Any]] = None,
+                 env_program: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
     """benchmarks/train_sps.py (the trainer engineer's): training vs env-only agent steps/s, per
-    num_envs at the default updates per step; the ratio is the physics share of training time."""
+    num_envs at the default updates per step; the ratio is the physics share of training time.
+    `keep` receives the last row's compiled training program, `env_program` is the physics
+    part's compiled env program (see train_sps.measure)."""
     train_sps = _import_optional("train_sps")
     if train_sps is None:
         return {"skipped": "benchmarks/train_sps.py is not there yet"}
@@ -214,14 +220,65 @@ def run_training(quick: bool) -> Dict[str, Any]:
     if fn is None:
         return {"skipped": "benchmarks/train_sps.py has no benchmark(quick=...) function"}
     if quick:
-        return fn(quick=True, num_envs=(16,))
+        return fn(quick=True, num_envs=QUICK_NUM_ENVS, keep=keep, env_program=env_program or None)
     return fn(quick=False, num_envs=TRAINING_NUM_ENVS)
 
 
-def run_peers(quick: bool) -> Dict[str, Any]:
+class PeersChild:
+    """--quick: the peers other than ours (brax SAC, SB3) in a child process of their own
+    (`peers.py --quick --only ...`), started first and run alongside the other parts, as the
+    memory part's train.py is. Most of a quick run is single-threaded XLA compilation, so on a
+    2-core machine two processes compiling side by side take about the time of one; our DDPG
+    trains in this process on the training part's compiled program (see run_peers)."""
+
+    def __init__(self, timeout_s: float):
+        import peers
+
+        self.timeout_s = timeout_s
+        self.names = [n for n in peers.PEERS if n != "bipedjax_ddpg"]
+        self.tmp = tempfile.TemporaryDirectory()
+        self.json = os.path.join(self.tmp.name, "peers.json")
+        self.log_path = os.path.join(self.tmp.name, "peers.log")
+        cmd = [sys.executable, str(Path(__file__).resolve().parent / "peers.py"), "--quick", "--only", *self.names,
+               "--json", self.json]
+        self.log = open(self.log_path, "w")
+        self.started = time.perf_counter()
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=self.log, cwd=self.tmp.name)
+
+    def result(self) -> Dict[str, Any]:
+        """The child's entry per peer; each peer 'failed: ...' with the child's last words when
+        it did not finish."""
+        try:
+            self.proc.wait(timeout=max(1.0, self.timeout_s - (time.perf_counter() - self.started)))
+            why = None if self.proc.returncode == 0 else f"peers.py exited with {self.proc.returncode}"
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+            why = f"peers.py ran past {self.timeout_s:.0f} s"
+        finally:
+            self.log.close()
+            log = Path(self.log_path).read_text()
+        sys.stderr.write(log)  # the child's progress lines, after the fact
+        try:
+            out = json.loads(Path(self.json).read_text())["peers"] if why is None else {}
+        except (OSError, ValueError, KeyError) as err:
+            why = f"peers.py wrote no readable JSON ({type(err).__name__}: {err})"
+            out = {}
+        self.tmp.cleanup()
+        tail = log.strip().splitlines()[-1:] or [""]
+        return {n: out.get(n, {"failed": f"{why}: {tail[0][-300:]}"}) for n in self.names}
+
+
+def run_peers(quick: bool, prepared_ddpg: Optional[Dict[str, Any]] = None,
+              child: Optional[PeersChild] = None) -> Dict[str, Any]:
     import peers
 
-    return peers.run(quick=quick)
+    if child is None:
+        return peers.run(quick=quick, prepared_ddpg=prepared_ddpg or None)
+    out = peers.run(quick=quick, which=("bipedjax_ddpg",), prepared_ddpg=prepared_ddpg or None)
+    out.update(child.result())
+    out["markdown"] = peers.markdown(out)
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -419,8 +476,15 @@ def main(argv: Optional[Sequence[str]] = None) -> Dict[str, Any]:
         memory = MemoryRun(quick, timeout_s=300).start()  # alongside the others: RSS is load-free
     elif "memory" in args.parts:
         memory = MemoryRun(quick, timeout_s=900)
-    part("physics", lambda: run_physics(env, num_envs, steps, repeats))
-    part("training", lambda: run_training(quick))
+    # --quick: brax SAC and SB3 alongside the rest (their figures are smoke, not timings), and
+    # our DDPG peer on the training part's program (`kept`) instead of a second compile of it.
+    peers_child = PeersChild(timeout_s=300) if quick and "peers" in args.parts else None
+    # The same for the env-only program of the training part: the physics part's (same batch and
+    # number of steps in --quick).
+    kept: Dict[str, Any] = {}
+    env_program: Dict[str, Any] = {}
+    part("physics", lambda: run_physics(env, num_envs, steps, repeats, env_program if quick else None))
+    part("training", lambda: run_training(quick, kept if quick else None, env_program))
     # The training part compiles the trainer's chunk once per num_envs: its compile seconds are
     # taken from there rather than compiled again. --quick also takes the env step's from the
     # physics part (a lax.scan of env steps compiles in about the time of one step).
@@ -428,10 +492,12 @@ def main(argv: Optional[Sequence[str]] = None) -> Dict[str, Any]:
     if "compile" in result:
         result["compile"].update(training_compile(result))
     part("memory", lambda: (memory if memory.proc is not None or quick else memory.start()).result())
-    part("peers", lambda: run_peers(quick))
+    part("peers", lambda: run_peers(quick, kept, peers_child))
     if quick:
         result["note"] = ("--quick: a smoke run of every part at tiny sizes; its timings are not figures "
-                          "(the memory part's train.py runs alongside the other parts)")
+                          "(the memory part's train.py and the brax SAC and SB3 peers run alongside the "
+                          "other parts; the training part times the physics part's env program, and our "
+                          "DDPG peer trains on the training part's program)")
     result["errors"] = errors
     result["part_seconds"] = seconds
     result["total_seconds"] = time.perf_counter() - t0

@@ -5,8 +5,9 @@
     python benchmarks/train_sps.py --num-envs 256 --updates-per-step 1 2 4
 
 For each num_envs and updates-per-step, two jitted programs of `--iterations` iterations each:
-  env     a lax.scan of `jax.vmap(env.step)` on uniform random actions (auto-reset on), the same
-          env config as training: what the simulator alone delivers.
+  env     env_sps.py's env line: a lax.scan of `jax.vmap(env.step)` (auto-reset on) on uniform
+          random actions from standing states, the same env config as training: what the
+          simulator alone delivers (run.py --quick times the physics part's compiled program).
   train   the trainer's chunk (`bipedjax.trainer.make_train`) at the default config: act with the
           actor + OU noise, step, insert into the 1e6 replay buffer, `updates_per_step` DDPG
           updates of minibatch 256 per iteration (warm-up 0, so every timed iteration learns).
@@ -30,9 +31,9 @@ from typing import Any, Dict, List, Optional, Sequence
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import common  # noqa: E402  (imports bipedjax quietly before mujoco.mjx)
+import env_sps  # noqa: E402
 
 import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
 
 from bipedjax import trainer  # noqa: E402
 from bipedjax.config import Config, replace_path  # noqa: E402
@@ -53,50 +54,46 @@ def bench_config(num_envs: int, updates_per_step: Optional[int], iterations: int
     return cfg.validate()
 
 
-def make_env_chunk(fns: trainer.TrainFns, num_envs: int, iterations: int):
-    step = jax.vmap(fns.env.step)
-
-    def chunk(state, key):
-        def body(carry, _):
-            state, key = carry
-            key, sub = jax.random.split(key)
-            action = jax.random.uniform(sub, (num_envs, fns.env.action_size), jnp.float32, -1.0, 1.0)
-            return (step(state, action), key), None
-
-        return jax.lax.scan(body, (state, key), None, length=iterations)[0]
-
-    return jax.jit(chunk, donate_argnums=0)
-
-
 def measure(num_envs: int, updates_per_step: Optional[int], iterations: int, repeats: int,
-            capacity: Optional[int] = None) -> Dict[str, Any]:
+            capacity: Optional[int] = None, keep: Optional[Dict[str, Any]] = None,
+            env_program: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
+    """One row. `keep`, when given, receives the compiled training program and its state
+    (`cfg`, `fns`, `chunk`, `ts`, `compile_s`), for a caller that goes on training with it.
+    `env_program`: the env-only program already compiled for this batch (what
+    env_sps.measure_batch's `keep` gives: `program`, `states`, `actions` of shape
+    (iterations, num_envs, 6)), timed instead of compiling the same program again."""
     cfg = bench_config(num_envs, updates_per_step, iterations, capacity)
     fns = trainer.make_train(cfg)
     ts = fns.init(trainer.seed_keys(cfg))
-    env_chunk = make_env_chunk(fns, num_envs, iterations)
-    env_carry = (jax.vmap(fns.env.reset)(jax.random.split(jax.random.PRNGKey(1), num_envs)), jax.random.PRNGKey(2))
 
     start = time.perf_counter()
     train_compiled = fns.chunk.lower(ts).compile()
     train_compile_s = time.perf_counter() - start
-    start = time.perf_counter()
-    env_compiled = env_chunk.lower(*env_carry).compile()
-    env_compile_s = time.perf_counter() - start
+    # The env alone: env_sps's env line (a lax.scan of `jax.vmap(env.step)`, auto-reset on) on
+    # `iterations` uniform random actions, from the same standing states at every call.
+    if env_program is not None and tuple(env_program["actions"].shape[:2]) == (iterations, num_envs):
+        env_compiled, states, actions = (env_program[k] for k in ("program", "states", "actions"))
+        env_compile_s = env_program["compile_s"]
+    else:
+        states = env_sps.standing_states(fns.env, num_envs, seed=1)
+        actions = env_sps.random_actions(num_envs, iterations, seed=2)
+        env_compiled, env_compile_s = env_sps.compile_timed(env_sps.make_env_chunk(fns.env), states, actions)
 
-    box = {"ts": ts, "env": env_carry}
+    box = {"ts": ts}
 
     def run_train():
         box["ts"], metrics = train_compiled(box["ts"])
         return metrics
 
     def run_env():
-        box["env"] = env_compiled(*box["env"])
-        return box["env"]
+        return env_compiled(states, actions)
 
     seconds = common.time_interleaved({"env": run_env, "train": run_train}, repeats=repeats, warmup=1)
     steps = iterations * num_envs
     env_s, train_s = common.median(seconds["env"]), common.median(seconds["train"])
     u = cfg.train.updates_per_step
+    if keep is not None:
+        keep.update(cfg=cfg, fns=fns, chunk=train_compiled, ts=box["ts"], compile_s=train_compile_s)
     return {
         "num_envs": num_envs, "updates_per_step": u, "iterations": iterations, "repeats": repeats,
         "batch_size": cfg.agent.batch_size, "replay_capacity": cfg.train.replay_capacity,
@@ -109,15 +106,17 @@ def measure(num_envs: int, updates_per_step: Optional[int], iterations: int, rep
 
 
 def benchmark(quick: bool = False, num_envs: Sequence[int] = (), updates_per_step: Sequence[Optional[int]] = (None,),
-              iterations: Optional[int] = None, repeats: int = 3) -> Dict[str, Any]:
-    """All rows, plus the settings; `quick`: small batches, short chunks, a small buffer."""
+              iterations: Optional[int] = None, repeats: int = 3, keep: Optional[Dict[str, Any]] = None,
+              env_program: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
+    """All rows, plus the settings; `quick`: small batches, short chunks, a small buffer.
+    `keep`, `env_program`: see `measure` (`keep` gets the last row's program)."""
     num_envs = tuple(num_envs) or (QUICK_NUM_ENVS if quick else DEFAULT_NUM_ENVS)
     iterations = iterations or (4 if quick else 20)
     capacity = 4096 if quick else None
     rows: List[Dict[str, Any]] = []
     for n in num_envs:
         for u in updates_per_step:
-            row = measure(n, u, iterations, repeats, capacity)
+            row = measure(n, u, iterations, repeats, capacity, keep, env_program)
             common.log(_row_line(row))
             rows.append(row)
     defaults = Config()

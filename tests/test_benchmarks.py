@@ -1,9 +1,8 @@
 """The benchmark harness: `benchmarks/run.py --quick --json` runs and writes the promised fields.
 
-The quick run's physics and compile parts run in a child process (as a user runs them); the
-training, memory and peers parts need compiled trainers and take minutes on a 2-core CPU, so
-they are left to `python benchmarks/run.py --quick` itself. Also: the sphere-feet model of the
-solver sweep, and the table and plot writers on a synthetic result.
+The whole quick run (every part, about two minutes on a quiet 2-core CPU) runs in a child
+process, as a user runs it. Also: the sphere-feet model of the solver sweep, and the table and
+plot writers on a synthetic result.
 """
 
 import json
@@ -28,39 +27,80 @@ PHYSICS_ROW_FIELDS = (
 )
 
 
-def test_run_quick_physics_and_compile_write_json_table_and_plot(tmp_path):
+def _positive(x) -> bool:
+    return isinstance(x, (int, float)) and np.isfinite(x) and x > 0
+
+
+def test_run_quick_writes_every_part_to_json_table_and_plots(tmp_path):
+    """`run.py --quick` as a user runs it: every part, small, in a child process. Its peers part
+    is also the check that brax's own SAC trainer trains on `BipedEnv` (brax's Env interface)
+    and that its policy runs in the C-engine evaluator."""
+    import peers
+    import run
+
+    from bipedjax.config import Config
+
     out_json = tmp_path / "bench.json"
     env = {**os.environ, "JAX_PLATFORMS": "cpu"}
-    p = subprocess.run(
-        [sys.executable, str(BENCH / "run.py"), "--quick", "--parts", "physics", "compile", "--num-envs", "4",
-         "--steps-per-call", "2", "--json", str(out_json), "--out", str(tmp_path)],
-        capture_output=True, text=True, timeout=300, cwd=tmp_path, env=env)
+    p = subprocess.run([sys.executable, str(BENCH / "run.py"), "--quick", "--json", str(out_json), "--out", str(tmp_path)],
+                       capture_output=True, text=True, timeout=900, cwd=tmp_path, env=env)
     assert p.returncode == 0, p.stderr[-3000:]
     result = json.loads(out_json.read_text())
 
-    for key in ("machine", "versions", "settings", "physics", "compile", "errors", "total_seconds"):
+    for key in ("machine", "versions", "settings", "physics", "compile", "memory", "training", "peers", "errors",
+                "part_seconds", "total_seconds"):
         assert key in result, key
-    assert result["errors"] == {}
+    assert result["errors"] == {}, result["errors"]
+    assert result["quick"] is True and set(result["part_seconds"]) == set(result["parts"])
     assert result["machine"]["cores"] >= 1 and result["machine"]["cpu"]
     for pkg in ("jax", "mujoco", "mujoco-mjx"):
         assert result["versions"][pkg]
     s = result["settings"]
-    assert s["substeps"] == 5 and s["solver_iterations"] >= 1 and s["steps_per_call"] == 2
+    assert s["substeps"] == 5 and s["solver_iterations"] >= 1
 
+    # physics: every line, and the ratios are ratios of the row's own figures
     (row,) = result["physics"]
-    assert row["num_envs"] == 4
+    assert row["num_envs"] == run.QUICK_NUM_ENVS[0]
     for field in PHYSICS_ROW_FIELDS:
         assert field in row, field
-        assert np.isfinite(row[field]) and row[field] > 0, (field, row[field])
+        assert _positive(row[field]), (field, row[field])
     assert row["env_agent_sps"] == pytest.approx(row["env_physics_sps"] / s["substeps"])
     assert row["env_over_mujoco_c"] == pytest.approx(row["env_physics_sps"] / row["mujoco_c_physics_sps"])
     assert len(row["env_seconds"]) == s["repeats"] >= 3
-    assert result["compile"]["env_step_s"] > 0
+
+    # compile, memory, training
+    c = result["compile"]
+    assert _positive(c["env_step_s"]) and _positive(c["training_chunk_s"])
+    m = result["memory"]
+    assert _positive(m["peak_rss_bytes"]) and m["replay_capacity"] == Config().train.replay_capacity
+    assert m["replay_bytes"] == m["replay_bytes_per_transition"] * m["replay_capacity"]
+    (t,) = result["training"]["rows"]
+    for field in ("env_sps", "train_sps", "updates_per_s", "ratio", "train_compile_s"):
+        assert _positive(t[field]), (field, t[field])
+    assert t["ratio"] == pytest.approx(t["train_sps"] / t["env_sps"])
+    assert t["updates_per_step"] == result["training"]["default_updates_per_step"]
+
+    # peers: ours and brax SAC trained and were evaluated; SB3 ran or says why not
+    out = result["peers"]
+    for name in peers.PEERS:
+        assert name in out, name
+    for name in ("bipedjax_ddpg", "brax_sac"):
+        r = out[name]
+        assert "eval" in r, (name, r)
+        assert r["agent_steps"] > 0 and _positive(r["agent_sps"]) and r["wall_s"] >= out["wall_budget_s"]
+        e = r["eval"]
+        assert e["episodes"] == out["eval_episodes"] and 0 <= e["falls"] <= e["episodes"]
+        assert np.isfinite(e["forward_speed_mps"]) and np.isfinite(e["episode_reward"])
+    for name in ("sb3_ddpg", "sb3_td3"):
+        r = out[name]
+        assert "eval" in r or "not installed" in r.get("skipped", ""), (name, r)
 
     table = (tmp_path / "benchmark.md").read_text()
-    assert "| num_envs |" in table and "Physics steps/s" in table
-    assert (tmp_path / "physics_scaling.png").stat().st_size > 10_000
-    assert "| num_envs |" in p.stdout  # the table is printed too
+    for heading in ("Physics steps/s", "Compile", "Memory", "Training", "Peers"):
+        assert f"## {heading}" in table, heading
+    assert "| brax_sac |" in table and "| num_envs |" in p.stdout  # the table is printed too
+    for png in ("physics_scaling.png", "training_scaling.png"):
+        assert (tmp_path / png).stat().st_size > 10_000, png
 
 
 def test_sphere_feet_model_puts_four_spheres_on_each_sole():
