@@ -155,9 +155,14 @@ def brax_sac(wall_s: float, quick: bool) -> Dict[str, Any]:
                         episode_length=cfg.env.episode_steps, epoch_steps=16_384, max_sps=20_000)
     # brax counts in steps, not seconds: plan more steps than the budget can take (max_sps), in
     # epochs of `epoch_steps` each followed by an evaluation and a checkpoint, and stop at the
-    # first evaluation past the budget.
-    num_timesteps = int(settings["max_sps"] * wall_s) + settings["min_replay_size"]
-    num_evals = max(2, num_timesteps // settings["epoch_steps"])
+    # first evaluation past the budget. --quick (a smoke run, whose budget the compile alone
+    # passes): one epoch and one evaluation, with no evaluation before training, since brax
+    # compiles its evaluator anew after the first epoch (about 10 s here).
+    if quick:
+        num_timesteps, num_evals = settings["min_replay_size"] + settings["epoch_steps"], 1
+    else:
+        num_timesteps = int(settings["max_sps"] * wall_s) + settings["min_replay_size"]
+        num_evals = max(2, num_timesteps // settings["epoch_steps"])
     progress = []
     start = time.perf_counter()
 
@@ -185,7 +190,7 @@ def brax_sac(wall_s: float, quick: bool) -> Dict[str, Any]:
         inference = sac_checkpoint.load_policy(latest, network_factory=network_factory)
     act = jax.jit(lambda obs: inference(obs, jax.random.PRNGKey(0))[0])
     trained = [p for p in progress if p["step"] > 0]
-    first = progress[0] if progress else {"wall_s": float("nan")}
+    first = progress[0] if progress and progress[0]["step"] == 0 else {"wall_s": 0.0}
     if len(trained) >= 2:  # steps per wall second between evaluations after the first epoch
         # (whose time holds the training program's compile), evaluations included
         sps = (trained[-1]["step"] - trained[0]["step"]) / (trained[-1]["wall_s"] - trained[0]["wall_s"])

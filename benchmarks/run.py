@@ -126,10 +126,11 @@ _RSS_WRAPPER = (
 class MemoryRun:
     """Peak RSS of `train.py` (default config, a short step budget) in a child process of its own,
     and the replay buffer's bytes at the default config. `start()` launches the child, `result()`
-    waits for it: --quick overlaps it with the other parts (its figure does not depend on load)."""
+    waits for it: --quick overlaps it with the other parts (its figure does not depend on load).
+    `env`: the child's environment variables (default: this process's)."""
 
-    def __init__(self, quick: bool, timeout_s: float):
-        self.quick, self.timeout_s = quick, timeout_s
+    def __init__(self, quick: bool, timeout_s: float, env: Optional[Dict[str, str]] = None):
+        self.quick, self.timeout_s, self.env = quick, timeout_s, env
         self.proc: Optional[subprocess.Popen] = None
         self.args = short_training_args(quick)
 
@@ -140,7 +141,7 @@ class MemoryRun:
                    "--train.ckpt-dir", os.path.join(self.tmp.name, "run")]
             self.started = time.perf_counter()
             self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                         cwd=self.tmp.name)
+                                         cwd=self.tmp.name, env=self.env)
         return self
 
     def result(self) -> Dict[str, Any]:
@@ -189,14 +190,19 @@ def replay_figures() -> Dict[str, Any]:
 
 def short_training_args(quick: bool) -> List[str]:
     """A short run at the default config: warm-up and two learning chunks (the replay buffer is
-    allocated in full at the start, so the run's memory is reached early). --quick: tiny."""
+    allocated in full at the start, so the run's memory is reached early). --quick: two chunks of
+    the training part's quick program (same batch, chunk length, no warm-up, small buffer), which
+    the child then loads from the compilation cache (see main)."""
     from bipedjax.config import Config
 
     t = Config().train
     if quick:
-        return ["--train.num-envs", "4", "--train.chunk-iterations", "10", "--train.warmup-steps", "40",
-                "--train.total-steps", "80", "--train.replay-capacity", "4096", "--no-progress",
-                "--no-tensorboard"]
+        import train_sps
+
+        n, k = QUICK_NUM_ENVS[0], train_sps.QUICK_ITERATIONS
+        return ["--train.num-envs", str(n), "--train.chunk-iterations", str(k), "--train.warmup-steps", "0",
+                "--train.total-steps", str(2 * n * k), "--train.replay-capacity", str(train_sps.QUICK_CAPACITY),
+                "--no-progress", "--no-tensorboard"]
     total = t.warmup_steps + 2 * t.num_envs * t.chunk_iterations
     return ["--train.total-steps", str(total), "--no-progress"]
 
@@ -225,17 +231,17 @@ def run_training(quick: bool, keep: Optional[Dict[str, Any]] = None,
 
 
 class PeersChild:
-    """--quick: the peers other than ours (brax SAC, SB3) in a child process of their own
-    (`peers.py --quick --only ...`), started first and run alongside the other parts, as the
-    memory part's train.py is. Most of a quick run is single-threaded XLA compilation, so on a
-    2-core machine two processes compiling side by side take about the time of one; our DDPG
-    trains in this process on the training part's compiled program (see run_peers)."""
+    """--quick: brax SAC and SB3 in a child process of their own (`peers.py --quick --only
+    ...`), started first and run alongside the other parts, as the memory part's train.py is.
+    Most of a quick run is single-threaded XLA compilation, so on a 2-core machine two processes
+    compiling side by side take about the time of one. Our DDPG trains in this process, on the
+    training part's compiled program (see run_peers); with that split both processes end at
+    about the same time."""
+
+    names = ("brax_sac", "sb3_ddpg", "sb3_td3")
 
     def __init__(self, timeout_s: float):
-        import peers
-
         self.timeout_s = timeout_s
-        self.names = [n for n in peers.PEERS if n != "bipedjax_ddpg"]
         self.tmp = tempfile.TemporaryDirectory()
         self.json = os.path.join(self.tmp.name, "peers.json")
         self.log_path = os.path.join(self.tmp.name, "peers.log")
@@ -275,7 +281,8 @@ def run_peers(quick: bool, prepared_ddpg: Optional[Dict[str, Any]] = None,
 
     if child is None:
         return peers.run(quick=quick, prepared_ddpg=prepared_ddpg or None)
-    out = peers.run(quick=quick, which=("bipedjax_ddpg",), prepared_ddpg=prepared_ddpg or None)
+    here = [n for n in peers.PEERS if n not in child.names]
+    out = peers.run(quick=quick, which=here, prepared_ddpg=prepared_ddpg or None)
     out.update(child.result())
     out["markdown"] = peers.markdown(out)
     return out
@@ -472,8 +479,18 @@ def main(argv: Optional[Sequence[str]] = None) -> Dict[str, Any]:
             common.log(traceback.format_exc())
         seconds[name] = time.perf_counter() - start
 
+    memory: Optional[MemoryRun] = None
     if "memory" in args.parts and quick:
-        memory = MemoryRun(quick, timeout_s=300).start()  # alongside the others: RSS is load-free
+        # --quick: JAX's persistent compilation cache, in a temporary folder shared with the memory
+        # part's train.py child, which runs the training part's program: started after the
+        # training part, the child loads that program instead of compiling it again (its figure,
+        # peak RSS, does not depend on the overlap). The settings record the cache. (Loading a
+        # cached program, XLA logs a spurious "+prefer-no-gather is not supported" machine
+        # mismatch: a tuning flag, not an instruction set; it is the same machine.)
+        cache = tempfile.TemporaryDirectory(prefix="bipedjax-quick-xla-cache-")
+        jax.config.update("jax_compilation_cache_dir", cache.name)
+        result["settings"]["jax_compilation_cache_dir"] = cache.name
+        memory = MemoryRun(quick, timeout_s=300, env={**os.environ, "JAX_COMPILATION_CACHE_DIR": cache.name})
     elif "memory" in args.parts:
         memory = MemoryRun(quick, timeout_s=900)
     # --quick: brax SAC and SB3 alongside the rest (their figures are smoke, not timings), and
@@ -485,19 +502,22 @@ def main(argv: Optional[Sequence[str]] = None) -> Dict[str, Any]:
     env_program: Dict[str, Any] = {}
     part("physics", lambda: run_physics(env, num_envs, steps, repeats, env_program if quick else None))
     part("training", lambda: run_training(quick, kept if quick else None, env_program))
+    if memory is not None and quick:
+        memory.start()
     # The training part compiles the trainer's chunk once per num_envs: its compile seconds are
     # taken from there rather than compiled again. --quick also takes the env step's from the
     # physics part (a lax.scan of env steps compiles in about the time of one step).
     part("compile", lambda: quick_compile(result) if quick else run_compile(env, 1024, 3))
     if "compile" in result:
         result["compile"].update(training_compile(result))
-    part("memory", lambda: (memory if memory.proc is not None or quick else memory.start()).result())
     part("peers", lambda: run_peers(quick, kept, peers_child))
+    part("memory", lambda: (memory if memory.proc is not None or quick else memory.start()).result())
     if quick:
         result["note"] = ("--quick: a smoke run of every part at tiny sizes; its timings are not figures "
-                          "(the memory part's train.py and the brax SAC and SB3 peers run alongside the "
-                          "other parts; the training part times the physics part's env program, and our "
-                          "DDPG peer trains on the training part's program)")
+                          "(the brax SAC and SB3 peers run alongside the other parts; the training part times "
+                          "the physics part's env program, our DDPG peer trains on the training part's "
+                          "program, and the memory part's train.py, started after the training part, loads "
+                          "that program from the compilation cache)")
     result["errors"] = errors
     result["part_seconds"] = seconds
     result["total_seconds"] = time.perf_counter() - t0

@@ -40,6 +40,8 @@ from bipedjax.config import Config, replace_path  # noqa: E402
 
 DEFAULT_NUM_ENVS = (64, 256, 1024)
 QUICK_NUM_ENVS = (16, 64)
+QUICK_ITERATIONS = 4  # --quick: iterations per chunk and replay capacity
+QUICK_CAPACITY = 4096
 
 
 def bench_config(num_envs: int, updates_per_step: Optional[int], iterations: int, capacity: Optional[int]) -> Config:
@@ -111,8 +113,8 @@ def benchmark(quick: bool = False, num_envs: Sequence[int] = (), updates_per_ste
     """All rows, plus the settings; `quick`: small batches, short chunks, a small buffer.
     `keep`, `env_program`: see `measure` (`keep` gets the last row's program)."""
     num_envs = tuple(num_envs) or (QUICK_NUM_ENVS if quick else DEFAULT_NUM_ENVS)
-    iterations = iterations or (4 if quick else 20)
-    capacity = 4096 if quick else None
+    iterations = iterations or (QUICK_ITERATIONS if quick else 20)
+    capacity = QUICK_CAPACITY if quick else None
     rows: List[Dict[str, Any]] = []
     for n in num_envs:
         for u in updates_per_step:
