@@ -50,6 +50,9 @@ import bipedjax  # noqa: E402
 PARTS = ("physics", "compile", "memory", "training", "peers")
 FULL_NUM_ENVS = (1, 4, 16, 64, 256, 1024, 4096)
 QUICK_NUM_ENVS = (16,)
+# --quick agent steps per timed physics call: train_sps.QUICK_ITERATIONS, so that the training
+# part can time the physics part's compiled env program instead of compiling its own
+QUICK_STEPS_PER_CALL = 4
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 
 
@@ -455,7 +458,7 @@ def main(argv: Optional[Sequence[str]] = None) -> Dict[str, Any]:
 
     quick = args.quick
     num_envs = args.num_envs or (QUICK_NUM_ENVS if quick else FULL_NUM_ENVS)
-    steps = args.steps_per_call or (4 if quick else 8)
+    steps = args.steps_per_call or (QUICK_STEPS_PER_CALL if quick else 8)
     repeats = args.repeats or (3 if quick else 5)
     out_dir = Path(args.out) if args.out else (None if quick else RESULTS_DIR)
     json_path = args.json or (str(out_dir / "benchmark.json") if out_dir else None)
@@ -497,7 +500,7 @@ def main(argv: Optional[Sequence[str]] = None) -> Dict[str, Any]:
     # our DDPG peer on the training part's program (`kept`) instead of a second compile of it.
     peers_child = PeersChild(timeout_s=300) if quick and "peers" in args.parts else None
     # The same for the env-only program of the training part: the physics part's (same batch and
-    # number of steps in --quick).
+    # number of steps in --quick; train_sps compiles its own when they differ).
     kept: Dict[str, Any] = {}
     env_program: Dict[str, Any] = {}
     part("physics", lambda: run_physics(env, num_envs, steps, repeats, env_program if quick else None))

@@ -40,7 +40,7 @@ from bipedjax.config import Config, replace_path  # noqa: E402
 
 DEFAULT_NUM_ENVS = (64, 256, 1024)
 QUICK_NUM_ENVS = (16, 64)
-QUICK_ITERATIONS = 4  # --quick: iterations per chunk and replay capacity
+QUICK_ITERATIONS = 4  # --quick: iterations per chunk (= run.py's QUICK_STEPS_PER_CALL) and replay capacity
 QUICK_CAPACITY = 4096
 
 

@@ -79,6 +79,7 @@ def test_run_quick_writes_every_part_to_json_table_and_plots(tmp_path):
         assert _positive(t[field]), (field, t[field])
     assert t["ratio"] == pytest.approx(t["train_sps"] / t["env_sps"])
     assert t["updates_per_step"] == result["training"]["default_updates_per_step"]
+    assert t["env_compile_s"] == row["env_compile_s"]  # the physics part's env program, not compiled again
 
     # peers: ours and brax SAC trained and were evaluated; SB3 ran or says why not
     out = result["peers"]
