@@ -56,7 +56,7 @@ def test_run_quick_writes_every_part_to_json_table_and_plots(tmp_path):
     for pkg in ("jax", "mujoco", "mujoco-mjx"):
         assert result["versions"][pkg]
     s = result["settings"]
-    assert s["substeps"] == 5 and s["solver_iterations"] >= 1
+    assert s["substeps"] == 5 and s["solver_iterations"] >= 1 and s["steps_per_call"] == run.QUICK_STEPS_PER_CALL
 
     # physics: every line, and the ratios are ratios of the row's own figures
     (row,) = result["physics"]
