@@ -8,8 +8,10 @@ plots and a video.
     python evaluate.py ckpt/ --override physics.friction=0.5   # half the friction: unseen conditions
 
 It loads the checkpoint and the run's config (`bipedjax.load_policy`), runs deterministic
-episodes of the full length Tf (batched on MJX, or one by one in the Gymnasium C-engine env
-`bipedjax.gym`), and writes into `--out` (default `<ckpt>/eval/`):
+episodes of the full length Tf (`bipedjax.rollout`: batched on MJX, or one by one in the
+Gymnasium C-engine env `bipedjax.gym`), and writes into `--out` (default `<ckpt>/eval/`) what
+`bipedjax.analysis` (statistics, torques), `bipedjax.gait` (gait classes), `bipedjax.plots` and
+`bipedjax.video` make of them:
 
   report.json                  every number below (schema: `build_report`)
   fig05_training_reward.png    training episode reward and average reward (from metrics.jsonl)
@@ -37,7 +39,7 @@ report.json (units: m, s, rad, N m, J; non-finite numbers are written as null):
   lateral_drift_mean (|y_end - y_start|), lateral_deviation_max_mean (max |y - y_start|),
   abs_roll_mean, abs_pitch_mean, abs_yaw_mean, torso_height_mean
   gait_counts {res1, res2, res3, res4, other}, gait_per_episode [class, ...], gait_classes
-  (descriptions), gait_thresholds (bipedjax.config.GaitConfig; the rule: bipedjax.analysis)
+  (descriptions), gait_thresholds (bipedjax.config.GaitConfig; the rule: bipedjax.gait)
   torque {joints {right_ankle ...: {rms, peak}}, legs {right, left: {rms, peak, torque_energy,
           torque_energy_per_second, mechanical_work, mechanical_power_mean}}, cost_of_transport
           (null when no episode moved forward 5 cm), units, definitions}
@@ -61,7 +63,6 @@ import math
 import os
 import sys
 import time
-import warnings
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
@@ -74,7 +75,8 @@ def _import_mujoco() -> Optional[str]:
     """Import mujoco; if its GL backend cannot load, import it with rendering disabled.
 
     Returns why rendering is unavailable, or None. (mujoco picks its GL backend from MUJOCO_GL
-    at import time, and an unusable one makes the import itself fail.)
+    at import time, and an unusable one makes the import itself fail: so this runs here, before
+    bipedjax, which imports mujoco, is imported; the video is then skipped with the reason.)
     """
     try:
         import mujoco  # noqa: F401
@@ -94,16 +96,17 @@ def _import_mujoco() -> Optional[str]:
 GL_IMPORT_ERROR = _import_mujoco()
 
 import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from bipedjax import analysis  # noqa: E402
+from bipedjax import analysis, gait, plots  # noqa: E402
 from bipedjax.checkpoint import CheckpointError, load_policy  # noqa: E402
-from bipedjax.config import DEFAULT_MODEL_PATH, Config, ConfigError, GaitConfig, replace_path, to_dict  # noqa: E402
+from bipedjax.config import (DEFAULT_MODEL_PATH, Config, ConfigError, GaitConfig, get_path, parse_like,  # noqa: E402
+                             replace_path, to_dict)
 from bipedjax.env import BipedEnv  # noqa: E402
-from bipedjax.gym import scale_params  # noqa: E402
-from bipedjax.randomize import model_fields  # noqa: E402
+from bipedjax.randomize import SCALABLE_KINDS  # noqa: E402
+from bipedjax.rollout import Rollout, rollout_mjx, rollout_mujoco  # noqa: E402
+from bipedjax.runlog import read_training_log  # noqa: E402
+from bipedjax.video import render_episode  # noqa: E402
 
 
 class EvalError(Exception):
@@ -128,7 +131,7 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
                    help="change a config field for the evaluation (randomize.friction_std=0.3, "
                         "env.episode_seconds=10), a gait threshold (gait.max_froude=0.2), or scale the "
                         "physics: physics.friction=0.5 multiplies every episode's friction by 0.5 (kinds: "
-                        "friction, contact_stiffness, contact_damping, mass); repeatable")
+                        f"{', '.join(SCALABLE_KINDS)}); repeatable")
     p.add_argument("--backend", choices=("mjx", "mujoco"), default="mjx",
                    help="mjx: batched on MJX (default); mujoco: MuJoCo's C engine via the Gymnasium env")
     p.add_argument("--out", type=Path, default=None, help="output directory (default: <ckpt>/eval/)")
@@ -153,69 +156,48 @@ def parse_override(item: str) -> Tuple[str, str]:
     return key.strip(), value.strip()
 
 
-def _convert(path: str, current: Any, text: str) -> Any:
-    """The override's text as the type of the field it replaces."""
+def _override(target, path: str, key: str, text: str):
+    """(target with the field at `path` set from `text`, the value), typed as the field it
+    replaces (`config.parse_like`); errors name the option's `key`."""
     try:
-        if isinstance(current, bool):
-            lowered = text.lower()
-            if lowered not in ("true", "false", "on", "off", "1", "0", "yes", "no"):
-                raise ValueError("expected true or false")
-            return lowered in ("true", "on", "1", "yes")
-        if isinstance(current, int):
-            return int(text)
-        if isinstance(current, float):
-            return float(text)
-        if isinstance(current, (tuple, list)):
-            value = json.loads(text) if text.startswith("[") else [v for v in text.split(",") if v]
-            return tuple(type(current[0])(v) for v in value) if current else tuple(value)
-        if isinstance(current, dict):
-            value = json.loads(text)
-            if not isinstance(value, dict):
-                raise ValueError("expected a JSON object")
-            return value
-        return text
-    except (ValueError, TypeError) as err:
-        raise EvalError(f"--override {path}={text}: {err}") from None
+        current = get_path(target, path)
+    except ConfigError as err:
+        raise EvalError(f"--override {key}: {err}") from None
+    try:
+        value = parse_like(current, text, key)
+    except ConfigError as err:
+        raise EvalError(f"--override {err}") from None
+    return replace_path(target, path, value), value
 
 
-def _get_path(config: Any, path: str) -> Any:
-    value = config
-    for part in path.split("."):
-        if not dataclasses.is_dataclass(value) or part not in {f.name for f in dataclasses.fields(value)}:
-            raise EvalError(f"--override {path}: unknown config key (no field {part!r} in {type(value).__name__})")
-        value = getattr(value, part)
-    return value
-
-
-def apply_overrides(config: Config, gait: GaitConfig, items: Sequence[str]):
+def apply_overrides(config: Config, gait_cfg: GaitConfig, items: Sequence[str]):
     """(config, gait config, physics scales, {key: value}) with the --override items applied.
 
     KEY is a config field (env.*, reward.*, randomize.*, ...), a gait threshold (gait.*), or
     physics.<kind> for a factor on every episode's drawn physics parameter of that kind (kinds:
-    bipedjax.gym.SCALABLE_PARAMS; physics.friction=0.5 halves the friction).
+    bipedjax.randomize.SCALABLE_KINDS; physics.friction=0.5 halves the friction).
     """
-    from bipedjax.gym import SCALABLE_PARAMS
-
     applied, scale = {}, {}
     for item in items:
         key, text = parse_override(item)
         if key.startswith("physics."):
             kind = key[len("physics."):]
-            if kind not in SCALABLE_PARAMS:
+            if kind not in SCALABLE_KINDS:
                 raise EvalError(f"--override {key}: unknown physics parameter; choose physics.<kind> with kind in "
-                                + ", ".join(SCALABLE_PARAMS))
-            value = _convert(key, 1.0, text)
+                                + ", ".join(SCALABLE_KINDS))
+            try:
+                value = parse_like(1.0, text, key)
+            except ConfigError as err:
+                raise EvalError(f"--override {err}") from None
             if not (math.isfinite(value) and value > 0):
                 raise EvalError(f"--override {key}={text}: the factor must be a number > 0")
             scale[kind] = value
         elif key.startswith("gait."):
-            value = _convert(key, _get_path(gait, key[5:]), text)
-            gait = replace_path(gait, key[5:], value)
+            gait_cfg, value = _override(gait_cfg, key[len("gait."):], key, text)
         else:
-            value = _convert(key, _get_path(config, key), text)
-            config = replace_path(config, key, value)
+            config, value = _override(config, key, key, text)
         applied[key] = value
-    return config, gait, scale, applied
+    return config, gait_cfg, scale, applied
 
 
 # ----------------------------------------------------------------------------------------------
@@ -269,128 +251,9 @@ def check_compatible(policy, config: Config, where: Path) -> BipedEnv:
 
 
 # ----------------------------------------------------------------------------------------------
-# Rollouts
-# ----------------------------------------------------------------------------------------------
-def episode_physics(env: BipedEnv, params_list: List[Dict[str, float]]):
-    """Per episode: (total mass, leg length, foot box half-sizes) under its physics parameters."""
-    from bipedjax.randomize import PhysicsParams
-
-    n = env.nominal
-    masses, legs, feet = [], [], []
-    for p in params_list:
-        fields = model_fields(n, PhysicsParams(**{k: jnp.asarray(v, jnp.float32) for k, v in p.items()}))
-        body_pos = np.asarray(fields["body_pos"])
-        masses.append(float(np.asarray(fields["body_mass"]).sum()))
-        legs.append(float(-body_pos[n.shank_bodies[0], 2] - body_pos[n.foot_bodies[0], 2]))
-        feet.append(np.asarray(fields["geom_size"])[n.foot_geoms[0]])
-    return np.asarray(masses), np.asarray(legs), np.stack(feet)
-
-
-def _params_dicts(params, episodes: int) -> List[Dict[str, float]]:
-    names = [f.name for f in dataclasses.fields(params)]
-    return [{k: float(np.asarray(getattr(params, k))[e]) for k in names} for e in range(episodes)]
-
-
-def rollout_mjx(env: BipedEnv, policy, keys: jax.Array, param_scale: Dict[str, float]) -> analysis.Rollout:
-    """All episodes at once: the vmapped env in a jitted loop that records every step and stops
-    when every episode has ended (or at the full length)."""
-    steps = env.episode_steps
-    joints = env.layout.joint_qvel
-    feet = env.nominal.foot_geoms
-    apply = getattr(policy, "apply", None)
-    params = getattr(policy, "params", None)
-    act = (lambda p, obs: apply(p, obs)) if apply is not None else (lambda p, obs: policy(obs))
-
-    def record_of(state):
-        d = state.pipeline_state
-        return {
-            "qpos": d.qpos, "qvel": d.qvel, "torque": d.qfrc_actuator[:, joints],  # (E, ...)
-            "reward": state.reward, "terminated": state.done, "truncated": state.truncation,
-            "nonfinite": state.metrics["env/nonfinite_resets"],
-            "foot_pos": d.geom_xpos[:, feet], "foot_mat": d.geom_xmat[:, feet].reshape(-1, 2, 9),
-        }
-
-    def run(actor_params, keys):
-        first = jax.vmap(env.reset)(keys)
-        first = first.replace(info={**first.info, "params": scale_params(first.info["params"], param_scale)})
-        shapes = jax.eval_shape(record_of, first)
-        records = jax.tree.map(lambda x: jnp.zeros((steps,) + x.shape, x.dtype), shapes)  # (T, E, ...)
-
-        def running(carry):
-            t, _, ended, _ = carry
-            return (t < steps) & ~jnp.all(ended)
-
-        def step_and_record(carry):
-            t, state, ended, records = carry
-            state = jax.vmap(env.step)(state, act(actor_params, state.obs))
-            records = jax.tree.map(lambda buf, x: buf.at[t].set(x), records, record_of(state))
-            ended = ended | (state.done > 0) | (state.truncation > 0)
-            return t + 1, state, ended, records
-
-        carry = (jnp.zeros((), jnp.int32), first, jnp.zeros(keys.shape[0], bool), records)
-        records = jax.lax.while_loop(running, step_and_record, carry)[3]
-        return first.pipeline_state.qpos, first.pipeline_state.qvel, first.info["params"], records
-
-    qpos0, qvel0, ep_params, rec = jax.device_get(jax.jit(run)(params, keys))
-    rec = {k: np.swapaxes(np.asarray(v), 0, 1) for k, v in rec.items()}  # (E, T, ...); unwritten steps 0
-    episodes = keys.shape[0]
-    return _make_rollout(env, qpos0, qvel0, rec, _params_dicts(ep_params, episodes))
-
-
-def rollout_mujoco(config: Config, env: BipedEnv, policy, keys: jax.Array,
-                   param_scale: Dict[str, float]) -> analysis.Rollout:
-    """One episode at a time in the Gymnasium C-engine env, with the same keys as on MJX."""
-    from bipedjax.gym import BipedGymEnv
-
-    gym_env = BipedGymEnv(config)
-    steps = env.episode_steps
-    joints = env.layout.joint_qvel
-    feet = env.nominal.foot_geoms
-    names = ("qpos", "qvel", "torque", "reward", "terminated", "truncated", "nonfinite", "foot_pos", "foot_mat")
-    recs = {k: [] for k in names}
-    qpos0, qvel0, params = [], [], []
-    for key in keys:
-        obs, info = gym_env.reset(options={"key": key, "param_scale": param_scale})
-        d = gym_env.data
-        qpos0.append(d.qpos.copy())
-        qvel0.append(d.qvel.copy())
-        params.append(info["params"])
-        ep = {k: [] for k in names}
-        for _ in range(steps):
-            obs, reward, terminated, truncated, info = gym_env.step(np.asarray(policy(obs)))
-            for k, v in (("qpos", d.qpos), ("qvel", d.qvel), ("torque", d.qfrc_actuator[joints]),
-                         ("reward", reward), ("terminated", terminated), ("truncated", truncated),
-                         ("nonfinite", info["nonfinite"]), ("foot_pos", d.geom_xpos[feet]),
-                         ("foot_mat", d.geom_xmat[feet])):
-                ep[k].append(np.array(v, dtype=np.float64))
-            if terminated or truncated:
-                break
-        for k in names:  # pad a finished episode to the full length (masked by Rollout.length)
-            pad = np.zeros_like(ep[k][-1]) if k in ("reward", "terminated", "truncated", "nonfinite") else ep[k][-1]
-            recs[k].append(np.stack(ep[k] + [pad] * (steps - len(ep[k]))))
-    gym_env.close()
-    rec = {k: np.stack(v) for k, v in recs.items()}
-    return _make_rollout(env, np.stack(qpos0), np.stack(qvel0), rec, params)
-
-
-def _make_rollout(env: BipedEnv, qpos0, qvel0, rec, params) -> analysis.Rollout:
-    joints = env.layout.joint_qvel
-    mass, leg, foot_half = episode_physics(env, params)
-    qpos = np.concatenate([np.asarray(qpos0)[:, None], rec["qpos"]], 1).astype(np.float64)
-    qvel = np.concatenate([np.asarray(qvel0)[:, None], rec["qvel"]], 1).astype(np.float64)
-    sole = analysis.sole_heights(rec["foot_pos"], rec["foot_mat"], foot_half[:, None, None, :])
-    return analysis.Rollout(
-        qpos=qpos, qvel=qvel, torque=rec["torque"].astype(np.float64), joint_vel=qvel[..., joints],
-        reward=rec["reward"].astype(np.float64), terminated=rec["terminated"] > 0.5,
-        truncated=rec["truncated"] > 0.5, nonfinite=rec["nonfinite"] > 0.5,
-        foot_pos=rec["foot_pos"].astype(np.float64), sole_height=sole, mass=mass, leg_length=leg,
-        params=params, dt=env.dt, episode_steps=env.episode_steps)
-
-
-# ----------------------------------------------------------------------------------------------
 # Report
 # ----------------------------------------------------------------------------------------------
-def build_report(r: analysis.Rollout, gaits: List[Dict[str, Any]], torque: Dict[str, Any], *, backend: str,
+def build_report(r: Rollout, gaits: List[Dict[str, Any]], torque: Dict[str, Any], *, backend: str,
                  step: int, ckpt: Path, overrides: Dict[str, Any], config: Config, gait_cfg: GaitConfig,
                  param_noise: bool, seed: int, plot_episode: int) -> Dict[str, Any]:
     """report.json: every number of the evaluation (units: m, s, rad, N m, J)."""
@@ -430,9 +293,9 @@ def build_report(r: analysis.Rollout, gaits: List[Dict[str, Any]], torque: Dict[
         "abs_pitch_mean": float(s["abs_pitch_mean"].mean()),
         "abs_yaw_mean": float(s["abs_yaw_mean"].mean()),
         "torso_height_mean": float(s["height_mean"].mean()),
-        "gait_counts": analysis.gait_counts(labels),
+        "gait_counts": gait.gait_counts(labels),
         "gait_per_episode": labels,
-        "gait_classes": analysis.GAIT_DESCRIPTIONS,
+        "gait_classes": gait.GAIT_DESCRIPTIONS,
         "gait_thresholds": dataclasses.asdict(gait_cfg),
         "torque": torque,
         "per_episode": per_episode,
@@ -494,64 +357,34 @@ def print_table(rep: Dict[str, Any]) -> None:
 # ----------------------------------------------------------------------------------------------
 # Figures and video
 # ----------------------------------------------------------------------------------------------
-def make_figures(r: analysis.Rollout, gaits, rewards, run_dir: Path, out: Path, e: int, gait_cfg: GaitConfig):
+def make_figures(r: Rollout, gaits, rewards, run_dir: Path, out: Path, e: int, gait_cfg: GaitConfig):
     """The PNGs; returns (written paths, {figure: why skipped})."""
     written, skipped = [], {}
     log_path = Path(run_dir) / "metrics.jsonl"
-    log = analysis.read_training_log(log_path) if log_path.is_file() else None
+    log = read_training_log(log_path) if log_path.is_file() else None
     if log is None or log["episode"].size == 0:
         why = f"no training episodes in {log_path}" if log is not None else f"no training log at {log_path}"
         skipped["fig05_training_reward.png"] = skipped["fig06_reward_q0.png"] = why
     else:
-        written.append(analysis.plot_training_reward(log, out / "fig05_training_reward.png"))
-        written.append(analysis.plot_reward_vs_q0(log, out / "fig06_reward_q0.png"))
+        written.append(plots.plot_training_reward(log, out / "fig05_training_reward.png"))
+        written.append(plots.plot_reward_vs_q0(log, out / "fig06_reward_q0.png"))
     note = f" ({gaits[e]['class']}, reward {rewards[e]:.2f})"
-    written.append(analysis.plot_joint_torques(r, e, out / "fig07_joint_torques.png", note))
-    written.append(analysis.plot_torque_energy(r, e, out / "fig08_torque_energy.png", note))
-    written.append(analysis.plot_translations(r, e, out / "fig09_translations.png", note))
-    written.append(analysis.plot_orientation(r, e, out / "fig13_orientation.png", note))
-    written.append(analysis.plot_contact_timeline(r, e, gait_cfg, out / "gait_contacts.png", note))
+    written.append(plots.plot_joint_torques(r, e, out / "fig07_joint_torques.png", note))
+    written.append(plots.plot_torque_energy(r, e, out / "fig08_torque_energy.png", note))
+    written.append(plots.plot_translations(r, e, out / "fig09_translations.png", note))
+    written.append(plots.plot_orientation(r, e, out / "fig13_orientation.png", note))
+    written.append(plots.plot_contact_timeline(r, e, gait_cfg, out / "gait_contacts.png", note))
     labels = [g["class"] for g in gaits]
-    written.append(analysis.plot_reward_by_gait(rewards, labels, out / "fig11_reward_by_gait.png"))
+    written.append(plots.plot_reward_by_gait(rewards, labels, out / "fig11_reward_by_gait.png"))
     return written, skipped
 
 
-def render_video(config: Config, env: BipedEnv, r: analysis.Rollout, e: int, path: Path,
-                 seconds: float, fps: int) -> Tuple[Optional[Path], Optional[str]]:
-    """MP4 of episode e replayed from its recorded states. Returns (path, None) or (None, why)."""
+def make_video(env: BipedEnv, r: Rollout, e: int, path: Path, seconds: float,
+               fps: int) -> Tuple[Optional[Path], Optional[str]]:
+    """The MP4 of episode e (`bipedjax.video`), or (None, why) without an OpenGL backend."""
     if GL_IMPORT_ERROR:
         return None, f"no OpenGL backend for offscreen rendering: {GL_IMPORT_ERROR}"
-    import imageio.v2 as imageio
-
-    from bipedjax.randomize import PhysicsParams
-
-    model = mujoco.MjModel.from_xml_path(config.env.model_path)
-    params = PhysicsParams(**{k: jnp.asarray(v, jnp.float32) for k, v in r.params[e].items()})
-    for name, value in model_fields(env.nominal, params).items():
-        getattr(model, name)[...] = np.asarray(value)
-    data = mujoco.MjData(model)
-    try:
-        renderer = mujoco.Renderer(model, 480, 640)
-    except Exception as err:  # noqa: BLE001 - mujoco.FatalError, AttributeError, ... from the GL layer
-        return None, (f"no OpenGL backend for offscreen rendering (MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r}): "
-                      f"{type(err).__name__}: {_first_line(err)[:160]}; set MUJOCO_GL=egl or osmesa")
-    stride = max(1, int(round(1.0 / (r.dt * fps))))
-    last = min(int(r.length[e]), int(round(seconds / r.dt)))
-    print(f"rendering {last // stride + 1} frames of episode {e} to {path} ...", flush=True)
-    try:
-        with warnings.catch_warnings():
-            # imageio-ffmpeg starts ffmpeg with fork + exec, which JAX warns about; that is safe.
-            warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called")
-            with imageio.get_writer(path, fps=1.0 / (r.dt * stride), codec="libx264", quality=7,
-                                    macro_block_size=16) as writer:
-                for t in range(0, last + 1, stride):
-                    data.qpos[:] = r.qpos[e, t]
-                    mujoco.mj_forward(model, data)
-                    renderer.update_scene(data, camera="track")
-                    writer.append_data(renderer.render())
-    finally:
-        renderer.close()
-    return path, None
+    return render_episode(env.task, r, e, path, seconds, fps)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -585,7 +418,7 @@ def evaluate_run(args: argparse.Namespace, run_dir: Path, out: Path) -> Dict[str
         rollout = rollout_mujoco(config, env, policy, keys, param_scale)
     rollout_seconds = time.time() - t0
 
-    gaits = analysis.classify_rollout(rollout, gait_cfg)
+    gaits = gait.classify_rollout(rollout, gait_cfg)
     torque = analysis.torque_report(rollout)
     rewards = analysis.episode_stats(rollout)["reward"]
     e = int(np.argmax(rewards)) if args.plot_episode is None else args.plot_episode
@@ -599,8 +432,7 @@ def evaluate_run(args: argparse.Namespace, run_dir: Path, out: Path) -> Dict[str
     figures, skipped = make_figures(rollout, gaits, rewards, getattr(policy, "run_dir", run_dir), out, e, gait_cfg)
     video, video_note = None, "skipped (--no-video)"
     if not args.no_video:
-        video, video_note = render_video(config, env, rollout, e, out / "rollout.mp4", args.video_seconds,
-                                         args.video_fps)
+        video, video_note = make_video(env, rollout, e, out / "rollout.mp4", args.video_seconds, args.video_fps)
         if video is None:
             print(f"video skipped: {video_note}; the evaluation goes on without it")
     report["figures"] = [p.name for p in figures]

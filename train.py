@@ -1,21 +1,24 @@
-"""Train DDPG on the biped: all envs act, step, store and learn inside jit-compiled chunks.
+"""Train DDPG or TD3 on the biped: all envs act, step, store and learn inside jit-compiled chunks.
 
   python train.py                                   # the default run; checkpoint in ckpt/
   python train.py --num-envs 64 --total-steps 200000 --ckpt-dir runs/a --seed 1
+  python train.py --algo td3 --policy-delay 2 --target-noise 0.2 --target-noise-clip 0.5
   python train.py --reward r1 --noise gaussian --sigma 0.2 --actor-lr 3e-4
   python train.py --num-seeds 4                     # 4 agents in one program: ckpt/seed_<k>/
+  python train.py --eval-interval 100000            # evaluate as it trains; best checkpoint in ckpt/best/
   python train.py --resume ckpt/ --total-steps 4000000   # continue a run (its saved config)
 
 Training and learner options are flat (--num-envs, --total-steps, --seed, --num-seeds,
---ckpt-dir, --resume, --save-replay, --noise, --sigma, --actor-lr, --batch-size, ...); the env,
-reward and parameter-noise options are nested (--env.episode-seconds, --reward.name,
+--ckpt-dir, --resume, --save-replay, --algo, --noise, --sigma, --actor-lr, --batch-size, ...);
+the env, reward and parameter-noise options are nested (--env.episode-seconds, --reward.name,
 --randomize.friction-std, ...). --reward NAME is short for --reward.name NAME, and the dotted
 names of the flat options work too (--train.num-envs = --num-envs).
 --total-steps counts agent steps summed over all envs. With --resume DIR the saved run's config
-is the default for every option; only total_steps, the log/checkpoint intervals, max_to_keep,
-progress, tensorboard and save_replay may differ, and new checkpoints and logs go to DIR (or to
---ckpt-dir, when given). Bad values are
-refused before anything compiles, with a one-line message and exit code 2.
+is the default for every option; only total_steps, the log, checkpoint and evaluation settings,
+max_to_keep, progress, tensorboard and save_replay may differ (a change of --algo or of any
+learning setting is refused), and new checkpoints and logs go to DIR (or to --ckpt-dir, when
+given). Bad values are refused before anything compiles, with a one-line message and exit
+code 2.
 """
 
 from __future__ import annotations

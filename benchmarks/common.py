@@ -21,6 +21,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import Callable, Dict, List, Mapping, Sequence
 
+import psutil
+
 REPO = Path(__file__).resolve().parent.parent
 
 # mujoco.mjx prints a line when its optional warp backend is absent; bipedjax imports it quietly.
@@ -28,6 +30,15 @@ with contextlib.redirect_stdout(io.StringIO()):
     import bipedjax  # noqa: F401
 
 import jax  # noqa: E402  (after bipedjax: see above)
+
+QUICK_NUM_ENVS = (16,)
+"""--quick batch sizes (env_sps.py, train_sps.py, run.py): one small batch, the same in every part
+of `run.py --quick`, so that its parts run each other's compiled programs instead of compiling
+their own (the training part times the physics part's env program, our DDPG peer trains on the
+training part's program, the memory part's train.py loads it from the compilation cache)."""
+QUICK_STEPS_PER_CALL = 4
+"""--quick agent steps per timed call: the physics part's scan of env steps and the training
+part's chunk iterations, equal for the same reason."""
 
 
 def time_interleaved(fns: Mapping[str, Callable[[], object]], repeats: int, warmup: int = 1) -> Dict[str, List[float]]:
@@ -71,13 +82,7 @@ def machine_info() -> Dict[str, object]:
                     break
     except OSError:
         pass
-    mem_gib = None
-    try:
-        import psutil
-
-        mem_gib = round(psutil.virtual_memory().total / 2**30, 1)
-    except ImportError:
-        pass
+    mem_gib = round(psutil.virtual_memory().total / 2**30, 1)
     try:
         usable = len(os.sched_getaffinity(0))
     except AttributeError:

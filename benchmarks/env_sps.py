@@ -45,9 +45,9 @@ from mujoco import mjx, rollout  # noqa: E402
 import bipedjax  # noqa: E402
 from bipedjax.config import Config, replace_path  # noqa: E402
 from bipedjax.randomize import apply_params  # noqa: E402
+from bipedjax.robot import ACTION_SIZE  # noqa: E402
 
 DEFAULT_NUM_ENVS = (64, 256, 1024, 4096)
-QUICK_NUM_ENVS = (16, 64)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -61,7 +61,7 @@ def standing_states(env: bipedjax.BipedEnv, num_envs: int, seed: int = 0):
 
 def random_actions(num_envs: int, steps: int, seed: int = 1) -> jax.Array:
     """Uniform random normalized torques. Returns (steps, num_envs, 6)."""
-    return jax.random.uniform(jax.random.PRNGKey(seed), (steps, num_envs, bipedjax.env.task.ACTION_SIZE),
+    return jax.random.uniform(jax.random.PRNGKey(seed), (steps, num_envs, ACTION_SIZE),
                               jnp.float32, -1.0, 1.0)
 
 
@@ -245,13 +245,13 @@ def measure_batch(env: bipedjax.BipedEnv, num_envs: int, steps_per_call: int, re
     qpos = np.asarray(states.pipeline_state.qpos, np.float64)
     actions_np = np.asarray(actions)
     if lines.mujoco_c:
-        c = CRollout(env.mj_model, qpos, actions_np, substeps, nthread)
+        c = CRollout(env.task.mj_model, qpos, actions_np, substeps, nthread)
         closers.append(c.close)
         row["mujoco_c_threads"] = c.nthread
         thunks["mujoco_c"] = c
         physics_steps["mujoco_c"] = c.physics_steps
     if lines.mj_step:
-        loop = CStepLoop(env.mj_model, qpos, actions_np, substeps)
+        loop = CStepLoop(env.task.mj_model, qpos, actions_np, substeps)
         thunks["mj_step"] = loop
         physics_steps["mj_step"] = loop.physics_steps
 
@@ -288,7 +288,7 @@ def _key(line: str) -> str:
 
 
 def settings(env: bipedjax.BipedEnv, steps_per_call: int, repeats: int) -> Dict[str, object]:
-    m = env.mj_model
+    m = env.task.mj_model
     return {
         "model": os.path.relpath(env.config.env.model_path, common.REPO) if env.config.env.model_path.startswith(str(common.REPO)) else env.config.env.model_path,
         "physics_dt": float(m.opt.timestep),
@@ -332,7 +332,7 @@ def profile_env(env: bipedjax.BipedEnv, num_envs: int, steps_per_call: int, repe
     programs = {
         "bare_mjx": (make_bare_chunk(env.mjx_model, substeps), (states.pipeline_state, actions)),
         "bare_per_env": (make_bare_chunk(env.mjx_model, substeps,
-                                         lambda p: apply_params(env.mjx_model, env.nominal, p)),
+                                         lambda p: apply_params(env.mjx_model, env.task.nominal, p)),
                          (states.pipeline_state, actions, states.info["params"])),
         "env_no_reset": (make_env_chunk(bipedjax.BipedEnv(env.config, auto_reset=False)), (states, actions)),
         "env": (make_env_chunk(env), (states, actions)),
@@ -462,7 +462,7 @@ def verdict(rows: Sequence[Dict[str, object]], target: float = 1.10) -> List[str
 def main(argv: Optional[Sequence[str]] = None) -> Dict[str, object]:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--num-envs", type=int, nargs="+", default=None, help="batch sizes (default 64 256 1024 4096)")
-    p.add_argument("--steps-per-call", type=int, default=None, help="agent steps per timed call (default 8, quick 4)")
+    p.add_argument("--steps-per-call", type=int, default=None, help=f"agent steps per timed call (default 8, quick {common.QUICK_STEPS_PER_CALL})")
     p.add_argument("--repeats", type=int, default=None, help="timed rounds, the median is reported (default 5, quick 3)")
     p.add_argument("--threads", type=int, default=None, help="mujoco.rollout threads (default: all cores)")
     p.add_argument("--solver-iterations", type=int, default=None, help="override EnvConfig.solver_iterations")
@@ -470,13 +470,13 @@ def main(argv: Optional[Sequence[str]] = None) -> Dict[str, object]:
     p.add_argument("--model", default=None, help="override EnvConfig.model_path")
     p.add_argument("--profile", action="store_true",
                    help="also time env variants and mjx.step's stages at the largest batch")
-    p.add_argument("--quick", action="store_true", help=f"tiny run: num_envs {QUICK_NUM_ENVS}, 3 repeats")
+    p.add_argument("--quick", action="store_true", help=f"tiny run: num_envs {common.QUICK_NUM_ENVS}, 3 repeats")
     p.add_argument("--json", default=None, help="write the figures as JSON here")
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args(argv)
 
-    num_envs = args.num_envs or (QUICK_NUM_ENVS if args.quick else DEFAULT_NUM_ENVS)
-    steps = args.steps_per_call or (4 if args.quick else 8)
+    num_envs = args.num_envs or (common.QUICK_NUM_ENVS if args.quick else DEFAULT_NUM_ENVS)
+    steps = args.steps_per_call or (common.QUICK_STEPS_PER_CALL if args.quick else 8)
     repeats = args.repeats or (3 if args.quick else 5)
     cfg = Config()
     if args.solver_iterations is not None:

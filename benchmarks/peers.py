@@ -7,10 +7,10 @@ Each trainer trains on the default task (`bipedjax.config.Config()`: reward, par
 20 s episodes) for the same wall-clock budget, counted from the moment it is asked to train
 (compilation included: the user waits for it too; the JAX trainers' compile seconds are
 reported separately), then its deterministic policy is evaluated by one evaluator for all:
-`evaluate.rollout_mujoco` (the Gymnasium C-engine env, the same episode keys for every peer) and
-`bipedjax.analysis.episode_stats` (falls, forward speed).
+`bipedjax.rollout.rollout_mujoco` (the Gymnasium C-engine env, the same episode keys for every
+peer) and `bipedjax.analysis.episode_stats` (falls, forward speed).
 
-  bipedjax_ddpg  bipedjax.trainer at the default config (its jitted chunk looped until the budget)
+  bipedjax_ddpg  bipedjax.program at the default config (its jitted chunk looped until the budget)
   brax_sac       brax.training.agents.sac on our MJX `BipedEnv` (brax wraps it with its own episode
                  and auto-reset wrappers); stopped at the first evaluation past the budget, its
                  policy read back from that evaluation's checkpoint
@@ -25,8 +25,8 @@ over the whole budget, learning included).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
-import inspect
 import os
 import sys
 import tempfile
@@ -39,11 +39,15 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import common  # noqa: E402
 
+import gymnasium  # noqa: E402
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from bipedjax.config import Config, replace_path  # noqa: E402
+import bipedjax.gym  # noqa: E402,F401  (registers bipedjax/Biped-v0 for SB3)
+from bipedjax import BipedEnv, analysis, program  # noqa: E402
+from bipedjax.config import Config  # noqa: E402
+from bipedjax.rollout import rollout_mujoco  # noqa: E402
 
 
 class _StopTraining(Exception):
@@ -55,17 +59,11 @@ class _StopTraining(Exception):
 # ---------------------------------------------------------------------------------------------
 def evaluate_policy(policy: Callable[[np.ndarray], np.ndarray], episodes: int, seed: int = 123) -> Dict[str, Any]:
     """Deterministic episodes in the C-engine Gymnasium env: falls and forward speed."""
-    sys.path.insert(0, str(common.REPO))
-    import evaluate  # the project's evaluator (repo root)
-
-    from bipedjax import BipedEnv, analysis
-
     config = Config()
-    env = BipedEnv(config)
+    env = BipedEnv(config, auto_reset=False)
     keys = jax.random.split(jax.random.PRNGKey(seed), episodes)
     start = time.perf_counter()
-    kwargs = {"param_scale": {}} if "param_scale" in inspect.signature(evaluate.rollout_mujoco).parameters else {}
-    rollout = evaluate.rollout_mujoco(config, env, policy, keys, **kwargs)  # param_scale {}: as drawn
+    rollout = rollout_mujoco(config, env, policy, keys)  # the physics as drawn, no param_scale
     stats = analysis.episode_stats(rollout)
     return {
         "episodes": episodes,
@@ -87,8 +85,6 @@ def bipedjax_ddpg(wall_s: float, quick: bool, prepared: Optional[Dict[str, Any]]
     `compile_s`, as benchmarks/train_sps.py's `keep` gives it) to train on instead of compiling
     one: run.py --quick hands over the training part's, so that its two-minute budget does not
     pay the same compile twice. Its compile seconds count against the wall budget as usual."""
-    from bipedjax import trainer
-
     if prepared is not None:
         cfg, fns, chunk, ts, compile_s = (prepared[k] for k in ("cfg", "fns", "chunk", "ts", "compile_s"))
         start = time.perf_counter() - compile_s
@@ -97,8 +93,8 @@ def bipedjax_ddpg(wall_s: float, quick: bool, prepared: Optional[Dict[str, Any]]
         if quick:
             cfg = _small_training(cfg)
         start = time.perf_counter()
-        fns = trainer.make_train(cfg)
-        ts = fns.init(trainer.seed_keys(cfg))
+        fns = program.make_train(cfg)
+        ts = fns.init(program.seed_keys(cfg))
         chunk = fns.chunk.lower(ts).compile()
         compile_s = time.perf_counter() - start
     per_chunk = cfg.train.num_envs * cfg.train.chunk_iterations
@@ -110,7 +106,7 @@ def bipedjax_ddpg(wall_s: float, quick: bool, prepared: Optional[Dict[str, Any]]
         if time.perf_counter() - start >= wall_s:
             break
     train_s = time.perf_counter() - train_start
-    actor = jax.tree.map(lambda x: x[0], ts.agent.actor_params)  # seed 0
+    actor = jax.tree.map(lambda x: x[0], fns.learner.policy_params(ts.agent))  # seed 0
     act = jax.jit(fns.learner.policy)
     return {
         "settings": {"num_envs": cfg.train.num_envs, "updates_per_step": cfg.train.updates_per_step,
@@ -124,24 +120,20 @@ def bipedjax_ddpg(wall_s: float, quick: bool, prepared: Optional[Dict[str, Any]]
 
 
 def _small_training(cfg: Config) -> Config:
-    for path, value in (("train.num_envs", 16), ("train.chunk_iterations", 8), ("train.warmup_steps", 64),
-                        ("train.replay_capacity", 4096), ("agent.batch_size", 32)):
-        try:
-            cfg = replace_path(cfg, path, value)
-        except Exception:  # a field the trainer renamed: keep its default
-            pass
-    return cfg
+    """--quick on its own (no prepared program): a small batch, short chunks, a small buffer."""
+    train = dataclasses.replace(cfg.train, num_envs=common.QUICK_NUM_ENVS[0], chunk_iterations=8, warmup_steps=64,
+                                replay_capacity=4096)
+    return dataclasses.replace(cfg, train=train, agent=dataclasses.replace(cfg.agent, batch_size=32)).validate()
 
 
 # ---------------------------------------------------------------------------------------------
 # brax SAC
 # ---------------------------------------------------------------------------------------------
 def brax_sac(wall_s: float, quick: bool) -> Dict[str, Any]:
+    # brax's SAC trainer is imported only when this peer runs (it pulls in brax's training stack).
     from brax.training.agents.sac import checkpoint as sac_checkpoint
     from brax.training.agents.sac import networks as sac_networks
     from brax.training.agents.sac import train as sac
-
-    from bipedjax import BipedEnv
 
     cfg = Config()
     env = BipedEnv(cfg, auto_reset=False)  # brax adds its own episode and auto-reset wrappers
@@ -222,13 +214,11 @@ def sb3_available() -> Optional[str]:
 
 
 def sb3(algo: str, wall_s: float, quick: bool) -> Dict[str, Any]:
-    import gymnasium
+    # the `peers` extra (sb3_available says whether it is installed)
     import stable_baselines3 as sb
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.noise import OrnsteinUhlenbeckActionNoise
-
-    import bipedjax.gym  # noqa: F401  (registers bipedjax/Biped-v0)
 
     # One torch thread: on this 2-core machine, shared with JAX's threads and other jobs, torch's
     # default of one thread per core made a 400/300 batch-256 update 35x slower (542 vs 15 ms).
@@ -280,7 +270,7 @@ def run(quick: bool = False, wall_s: Optional[float] = None, episodes: Optional[
     wall_s = wall_s if wall_s is not None else (2.0 if quick else 150.0)
     episodes = episodes or (1 if quick else 8)
     out: Dict[str, Any] = {"wall_budget_s": wall_s, "eval_episodes": episodes,
-                           "evaluator": "evaluate.rollout_mujoco (C engine), Config() task, deterministic policy"}
+                           "evaluator": "bipedjax.rollout.rollout_mujoco (C engine), Config() task, deterministic policy"}
     missing = sb3_available()
     runners = {"bipedjax_ddpg": lambda: bipedjax_ddpg(wall_s, quick, prepared_ddpg), "brax_sac": lambda: brax_sac(wall_s, quick),
                "sb3_ddpg": lambda: sb3("ddpg", wall_s, quick), "sb3_td3": lambda: sb3("td3", wall_s, quick)}
@@ -288,9 +278,6 @@ def run(quick: bool = False, wall_s: Optional[float] = None, episodes: Optional[
         if name.startswith("sb3") and missing:
             out[name] = {"skipped": missing}
             common.log(f"[peers] {name} skipped: {missing}")
-            continue
-        if name == "bipedjax_ddpg" and _missing_module("bipedjax.trainer"):
-            out[name] = {"skipped": "bipedjax.trainer is not there"}
             continue
         common.log(f"[peers] {name}: training for {wall_s:.0f} s ...")
         try:
@@ -305,15 +292,6 @@ def run(quick: bool = False, wall_s: Optional[float] = None, episodes: Optional[
             common.log(traceback.format_exc())
     out["markdown"] = markdown(out)
     return out
-
-
-def _missing_module(name: str) -> bool:
-    import importlib.util
-
-    try:
-        return importlib.util.find_spec(name) is None
-    except ModuleNotFoundError:
-        return True
 
 
 def markdown(out: Dict[str, Any]) -> str:

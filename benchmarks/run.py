@@ -11,10 +11,11 @@ Parts:
             the same model, solver settings and random actions (see env_sps.py for how), and the
             ratio of each to MuJoCo C. The lines of one batch size are timed interleaved.
   compile   seconds to trace and compile `jax.jit(jax.vmap(env.step))` (and the training chunk,
-            from the trainer) from scratch.
+            from the training part) from scratch.
   memory    peak resident memory of a short default training run (`train.py` in a child
             process) and the replay buffer's bytes.
-  training  agent steps/s and updates/s of training, from benchmarks/train_sps.py (the trainer's).
+  training  agent steps/s and updates/s of training (`bipedjax.program`'s chunk), from
+            benchmarks/train_sps.py.
   peers     brax's SAC on our MJX env; Stable-Baselines3 DDPG and TD3 on `bipedjax/Biped-v0`
             (the `peers` extra; skipped with a message when it is not installed). See peers.py.
 
@@ -27,7 +28,6 @@ a machine shared with other jobs by the minute (each line's `spread` says how mu
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import os
 import subprocess
@@ -42,17 +42,22 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import common  # noqa: E402
 import env_sps  # noqa: E402
+import peers  # noqa: E402
+import train_sps  # noqa: E402
+from common import QUICK_NUM_ENVS, QUICK_STEPS_PER_CALL  # noqa: E402
 
 import jax  # noqa: E402
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
 
 import bipedjax  # noqa: E402
+from bipedjax import program  # noqa: E402
+from bipedjax.config import Config  # noqa: E402
 
 PARTS = ("physics", "compile", "memory", "training", "peers")
 FULL_NUM_ENVS = (1, 4, 16, 64, 256, 1024, 4096)
-QUICK_NUM_ENVS = (16,)
-# --quick agent steps per timed physics call: train_sps.QUICK_ITERATIONS, so that the training
-# part can time the physics part's compiled env program instead of compiling its own
-QUICK_STEPS_PER_CALL = 4
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 
 
@@ -95,8 +100,7 @@ def training_compile(result: Dict[str, Any]) -> Dict[str, Any]:
     training = result.get("training")
     rows = training.get("rows") if isinstance(training, dict) else None
     if not rows:
-        reason = training.get("skipped") if isinstance(training, dict) else "the training part did not run"
-        return {"training_chunk": f"skipped: {reason}"}
+        return {"training_chunk": "skipped: the training part did not run"}
     secs = [r["train_compile_s"] for r in rows]
     return {"training_chunk_s": common.median(secs), "training_chunk_s_all": secs,
             "training_chunk_num_envs": [r["num_envs"] for r in rows],
@@ -108,7 +112,7 @@ def quick_compile(result: Dict[str, Any]) -> Dict[str, Any]:
     """--quick: compile figures measured by the other parts instead of compiling again."""
     rows = result.get("physics")
     if not isinstance(rows, list):
-        return run_compile(bipedjax.BipedEnv(), 16, 1)
+        return run_compile(bipedjax.BipedEnv(), QUICK_NUM_ENVS[0], 1)
     r = rows[-1]
     return {"num_envs": r["num_envs"], "repeats": 1, "env_step_s": r["env_compile_s"],
             "env_step_s_all": [r["env_compile_s"]],
@@ -138,57 +142,43 @@ class MemoryRun:
         self.args = short_training_args(quick)
 
     def start(self) -> "MemoryRun":
-        if TRAIN_PY.exists():
-            self.tmp = tempfile.TemporaryDirectory()
-            cmd = [sys.executable, "-c", _RSS_WRAPPER, sys.executable, str(TRAIN_PY), *self.args,
-                   "--train.ckpt-dir", os.path.join(self.tmp.name, "run")]
-            self.started = time.perf_counter()
-            self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                         cwd=self.tmp.name, env=self.env)
+        self.tmp = tempfile.TemporaryDirectory()
+        cmd = [sys.executable, "-c", _RSS_WRAPPER, sys.executable, str(TRAIN_PY), *self.args,
+               "--train.ckpt-dir", os.path.join(self.tmp.name, "run")]
+        self.started = time.perf_counter()
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                     cwd=self.tmp.name, env=self.env)
         return self
 
     def result(self) -> Dict[str, Any]:
-        out = replay_figures()
-        if self.proc is None:
-            out["peak_rss"] = "skipped: train.py is not there"
-            return out
+        """The child's peak RSS (or why there is none), then the replay buffer's bytes."""
+        return {**self._peak_rss(), **replay_figures()}
+
+    def _peak_rss(self) -> Dict[str, Any]:
         try:
             stdout, stderr = self.proc.communicate(timeout=max(1.0, self.timeout_s - (time.perf_counter() - self.started)))
         except subprocess.TimeoutExpired:
             self.proc.kill()
             self.proc.communicate()
-            out["peak_rss"] = f"failed: train.py ran past {self.timeout_s:.0f} s"
-            return out
+            return {"peak_rss": f"failed: train.py ran past {self.timeout_s:.0f} s"}
         finally:
             wall = time.perf_counter() - self.started
             self.tmp.cleanup()
         line = [l for l in stdout.splitlines() if l.startswith("MAXRSS_KIB")]
         if not line or line[-1].split()[2] != "0":
             code = line[-1].split()[2] if line else "?"
-            out["peak_rss"] = f"failed: train.py exited with {code}: {stderr[-800:]}"
-            return out
-        out.update({"peak_rss_bytes": int(line[-1].split()[1]) * 1024, "train_args": self.args, "train_wall_s": wall})
-        return out
+            return {"peak_rss": f"failed: train.py exited with {code}: {stderr[-800:]}"}
+        return {"peak_rss_bytes": int(line[-1].split()[1]) * 1024, "train_args": self.args, "train_wall_s": wall}
 
 
 def replay_figures() -> Dict[str, Any]:
-    """The replay buffer's bytes at the default config (from the trainer's buffer, not allocated)."""
-    out: Dict[str, Any] = {}
-    trainer = _import_optional("bipedjax.trainer")
-    if trainer is None:
-        out["replay"] = "skipped: bipedjax.trainer is not there"
-        return out
-    try:
-        from bipedjax.config import Config
-
-        cfg = Config()
-        fns = trainer.make_train(cfg)
-        out["replay_bytes"] = int(fns.buffer.nbytes) * cfg.train.num_seeds
-        out["replay_bytes_per_transition"] = int(fns.buffer.bytes_per_transition)
-        out["replay_capacity"] = int(fns.buffer.capacity)
-    except Exception as err:
-        out["replay"] = f"failed: {type(err).__name__}: {err}"
-    return out
+    """The replay buffer's bytes at the default config (the training program's buffer, not
+    allocated)."""
+    cfg = Config()
+    buffer = program.make_train(cfg).buffer
+    return {"replay_bytes": int(buffer.nbytes) * cfg.train.num_seeds,
+            "replay_bytes_per_transition": int(buffer.bytes_per_transition),
+            "replay_capacity": int(buffer.capacity)}
 
 
 def short_training_args(quick: bool) -> List[str]:
@@ -196,13 +186,9 @@ def short_training_args(quick: bool) -> List[str]:
     allocated in full at the start, so the run's memory is reached early). --quick: two chunks of
     the training part's quick program (same batch, chunk length, no warm-up, small buffer), which
     the child then loads from the compilation cache (see main)."""
-    from bipedjax.config import Config
-
     t = Config().train
     if quick:
-        import train_sps
-
-        n, k = QUICK_NUM_ENVS[0], train_sps.QUICK_ITERATIONS
+        n, k = QUICK_NUM_ENVS[0], QUICK_STEPS_PER_CALL
         return ["--train.num-envs", str(n), "--train.chunk-iterations", str(k), "--train.warmup-steps", "0",
                 "--train.total-steps", str(2 * n * k), "--train.replay-capacity", str(train_sps.QUICK_CAPACITY),
                 "--no-progress", "--no-tensorboard"]
@@ -211,26 +197,20 @@ def short_training_args(quick: bool) -> List[str]:
 
 
 # ---------------------------------------------------------------------------------------------
-# training and peers (other engineers' code, used when it is there)
+# training and peers
 # ---------------------------------------------------------------------------------------------
 TRAINING_NUM_ENVS = (64, 256, 1024, 4096)
 
 
 def run_training(quick: bool, keep: Optional[Dict[str, Any]] = None,
                  env_program: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
-    """benchmarks/train_sps.py (the trainer engineer's): training vs env-only agent steps/s, per
-    num_envs at the default updates per step; the ratio is the physics share of training time.
-    `keep` receives the last row's compiled training program, `env_program` is the physics
-    part's compiled env program (see train_sps.measure)."""
-    train_sps = _import_optional("train_sps")
-    if train_sps is None:
-        return {"skipped": "benchmarks/train_sps.py is not there yet"}
-    fn = getattr(train_sps, "benchmark", None)
-    if fn is None:
-        return {"skipped": "benchmarks/train_sps.py has no benchmark(quick=...) function"}
+    """benchmarks/train_sps.py: training vs env-only agent steps/s, per num_envs at the default
+    updates per step; the ratio is the physics share of training time. `keep` receives the last
+    row's compiled training program, `env_program` is the physics part's compiled env program
+    (see train_sps.measure)."""
     if quick:
-        return fn(quick=True, num_envs=QUICK_NUM_ENVS, keep=keep, env_program=env_program or None)
-    return fn(quick=False, num_envs=TRAINING_NUM_ENVS)
+        return train_sps.benchmark(quick=True, keep=keep, env_program=env_program or None)
+    return train_sps.benchmark(quick=False, num_envs=TRAINING_NUM_ENVS)
 
 
 class PeersChild:
@@ -280,8 +260,6 @@ class PeersChild:
 
 def run_peers(quick: bool, prepared_ddpg: Optional[Dict[str, Any]] = None,
               child: Optional[PeersChild] = None) -> Dict[str, Any]:
-    import peers
-
     if child is None:
         return peers.run(quick=quick, prepared_ddpg=prepared_ddpg or None)
     here = [n for n in peers.PEERS if n not in child.names]
@@ -370,11 +348,6 @@ def markdown(result: Dict[str, Any]) -> str:
 def plot(result: Dict[str, Any], out_dir: Path) -> List[str]:
     """Scaling plots (PNG): physics steps/s vs num_envs per line and the ratios to MuJoCo C;
     training steps/s vs num_envs when the training part has rows."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     written = []
     rows = result.get("physics")
     if isinstance(rows, list) and rows:
@@ -432,16 +405,6 @@ def plot(result: Dict[str, Any], out_dir: Path) -> List[str]:
 
 
 # ---------------------------------------------------------------------------------------------
-def _import_optional(name: str):
-    """Import a module that another engineer may not have written yet; None when it is absent."""
-    try:
-        return importlib.import_module(name)
-    except ModuleNotFoundError as err:
-        if err.name == name or name.startswith(str(err.name) + "."):
-            return None
-        raise
-
-
 def main(argv: Optional[Sequence[str]] = None) -> Dict[str, Any]:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS), help="which parts to run (default all)")
@@ -449,7 +412,8 @@ def main(argv: Optional[Sequence[str]] = None) -> Dict[str, Any]:
     p.add_argument("--num-envs", type=int, nargs="+", default=None,
                    help=f"physics batch sizes (default {' '.join(map(str, FULL_NUM_ENVS))}; quick "
                         f"{' '.join(map(str, QUICK_NUM_ENVS))})")
-    p.add_argument("--steps-per-call", type=int, default=None, help="agent steps per timed physics call (default 8, quick 4)")
+    p.add_argument("--steps-per-call", type=int, default=None,
+                   help=f"agent steps per timed physics call (default 8, quick {QUICK_STEPS_PER_CALL})")
     p.add_argument("--repeats", type=int, default=None, help="timed rounds (default 5, quick 3)")
     p.add_argument("--json", default=None, help="write the JSON here (default: <out>/benchmark.json)")
     p.add_argument("--out", default=None, help="folder for the Markdown table and the PNG plots "

@@ -81,7 +81,7 @@ def measure(env: bipedjax.BipedEnv, num_envs: int, steps: int, repeats: int) -> 
     compiled, compile_s = {}, {}
     for name, (fn, a) in args.items():
         compiled[name], compile_s[name] = env_sps.compile_timed(fn, *a)
-    c = env_sps.CRollout(env.mj_model, np.asarray(states.pipeline_state.qpos, np.float64), np.asarray(actions), substeps)
+    c = env_sps.CRollout(env.task.mj_model, np.asarray(states.pipeline_state.qpos, np.float64), np.asarray(actions), substeps)
     thunks = {name: (lambda f=compiled[name], a=a: f(*a)) for name, (_, a) in args.items()}
     thunks["mujoco_c"] = c
     cpu = {}

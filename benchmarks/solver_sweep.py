@@ -131,13 +131,13 @@ def sweep_solver(num_envs: int, steps: int, repeats: int, iterations: Sequence[i
         mjx_final[s] = np.asarray(compiled[s](data, actions).qpos, np.float64)
     mjx_seconds = common.time_interleaved({s: (lambda c=compiled[s]: c(data, actions)) for s in settings}, repeats)
 
-    c_runners = {s: env_sps.CRollout(envs[s].mj_model, qpos0, actions_np, substeps) for s in settings}
+    c_runners = {s: env_sps.CRollout(envs[s].task.mj_model, qpos0, actions_np, substeps) for s in settings}
     try:
         c_seconds = common.time_interleaved(c_runners, repeats)
     finally:
         for r in c_runners.values():
             r.close()
-    reference = c_final_qpos(converged(base.mj_model), qpos0, actions_np, substeps)
+    reference = c_final_qpos(converged(base.task.mj_model), qpos0, actions_np, substeps)
 
     # Stability: random actions for `stability_chunks` chunks in a row (2 s at the defaults) from
     # standing, no resets: robots fall and kick on the floor, the case that blows up a weak solver.
@@ -153,12 +153,12 @@ def sweep_solver(num_envs: int, steps: int, repeats: int, iterations: Sequence[i
             q, v = np.asarray(d.qpos), np.asarray(d.qvel)
             ever |= ~np.isfinite(q).all(1) | ~np.isfinite(v).all(1) | (np.nan_to_num(np.abs(v), nan=np.inf).max(1) > max_qvel)
         blown_mjx[s] = float(ever.mean())
-        blown_c[s] = c_blowup_fraction(envs[s].mj_model, qpos0, long_actions, substeps, max_qvel)
+        blown_c[s] = c_blowup_fraction(envs[s].task.mj_model, qpos0, long_actions, substeps, max_qvel)
 
     mjx_steps = num_envs * steps * substeps
     rows = []
     for s in settings:
-        c_at_setting = c_final_qpos(envs[s].mj_model, qpos0, actions_np, substeps)
+        c_at_setting = c_final_qpos(envs[s].task.mj_model, qpos0, actions_np, substeps)
         mjx_sps = mjx_steps / common.median(mjx_seconds[s])
         c_sps = c_runners[s].physics_steps / common.median(c_seconds[s])
         rows.append({
@@ -241,13 +241,13 @@ def compare_sphere_feet(num_envs: int, steps: int, repeats: int, seed: int = 0,
     # physics change: converged C, spheres vs box, same starts and actions (both stand at the same z)
     qpos0 = np.asarray(env_sps.standing_states(box, num_envs, seed).pipeline_state.qpos, np.float64)
     actions_np = np.asarray(actions)
-    ref_box = c_final_qpos(converged(box.mj_model), qpos0, actions_np, substeps)
-    ref_sph = c_final_qpos(converged(sphere.mj_model), qpos0, actions_np, substeps)
+    ref_box = c_final_qpos(converged(box.task.mj_model), qpos0, actions_np, substeps)
+    ref_sph = c_final_qpos(converged(sphere.task.mj_model), qpos0, actions_np, substeps)
     mjx_box = np.asarray(programs["box_bare"](*args["box_bare"]).qpos, np.float64)
-    rest = standing_rest_height(box.mj_model, qpos0[0]), standing_rest_height(sphere.mj_model, qpos0[0])
+    rest = standing_rest_height(box.task.mj_model, qpos0[0]), standing_rest_height(sphere.task.mj_model, qpos0[0])
     return {
         "num_envs": num_envs, "model_path": path, "sphere_radius": 0.003,
-        "contacts": {"box": int(box.mj_model.npair) * 4, "spheres": int(sphere.mj_model.npair)},
+        "contacts": {"box": int(box.task.mj_model.npair) * 4, "spheres": int(sphere.task.mj_model.npair)},
         **{f"{k}_physics_sps": v for k, v in sps.items()},
         "bare_speedup": sps["spheres_bare"] / sps["box_bare"],
         "env_speedup": sps["spheres_env"] / sps["box_env"],

@@ -8,7 +8,7 @@ For each num_envs and updates-per-step, two jitted programs of `--iterations` it
   env     env_sps.py's env line: a lax.scan of `jax.vmap(env.step)` (auto-reset on) on uniform
           random actions from standing states, the same env config as training: what the
           simulator alone delivers (run.py --quick times the physics part's compiled program).
-  train   the trainer's chunk (`bipedjax.trainer.make_train`) at the default config: act with the
+  train   the training chunk (`bipedjax.program.make_train`) at the default config: act with the
           actor + OU noise, step, insert into the 1e6 replay buffer, `updates_per_step` DDPG
           updates of minibatch 256 per iteration (warm-up 0, so every timed iteration learns).
 Both are compiled first (compile seconds recorded), then timed in interleaved rounds (env,
@@ -35,13 +35,11 @@ import env_sps  # noqa: E402
 
 import jax  # noqa: E402
 
-from bipedjax import trainer  # noqa: E402
+from bipedjax import program  # noqa: E402
 from bipedjax.config import Config, replace_path  # noqa: E402
 
 DEFAULT_NUM_ENVS = (64, 256, 1024)
-QUICK_NUM_ENVS = (16, 64)
-QUICK_ITERATIONS = 4  # --quick: iterations per chunk (= run.py's QUICK_STEPS_PER_CALL) and replay capacity
-QUICK_CAPACITY = 4096
+QUICK_CAPACITY = 4096  # --quick: replay capacity (batches and chunk length: common.QUICK_*)
 
 
 def bench_config(num_envs: int, updates_per_step: Optional[int], iterations: int, capacity: Optional[int]) -> Config:
@@ -65,8 +63,8 @@ def measure(num_envs: int, updates_per_step: Optional[int], iterations: int, rep
     env_sps.measure_batch's `keep` gives: `program`, `states`, `actions` of shape
     (iterations, num_envs, 6)), timed instead of compiling the same program again."""
     cfg = bench_config(num_envs, updates_per_step, iterations, capacity)
-    fns = trainer.make_train(cfg)
-    ts = fns.init(trainer.seed_keys(cfg))
+    fns = program.make_train(cfg)
+    ts = fns.init(program.seed_keys(cfg))
 
     start = time.perf_counter()
     train_compiled = fns.chunk.lower(ts).compile()
@@ -112,8 +110,8 @@ def benchmark(quick: bool = False, num_envs: Sequence[int] = (), updates_per_ste
               env_program: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
     """All rows, plus the settings; `quick`: small batches, short chunks, a small buffer.
     `keep`, `env_program`: see `measure` (`keep` gets the last row's program)."""
-    num_envs = tuple(num_envs) or (QUICK_NUM_ENVS if quick else DEFAULT_NUM_ENVS)
-    iterations = iterations or (QUICK_ITERATIONS if quick else 20)
+    num_envs = tuple(num_envs) or (common.QUICK_NUM_ENVS if quick else DEFAULT_NUM_ENVS)
+    iterations = iterations or (common.QUICK_STEPS_PER_CALL if quick else 20)
     capacity = QUICK_CAPACITY if quick else None
     rows: List[Dict[str, Any]] = []
     for n in num_envs:
@@ -139,7 +137,7 @@ def main(argv=None) -> int:
     parser.add_argument("--num-envs", type=int, nargs="+", default=None)
     parser.add_argument("--updates-per-step", type=int, nargs="+", default=None,
                         help="updates per iteration to measure (default: the config's)")
-    parser.add_argument("--iterations", type=int, default=None, help="iterations per timed call (default 20; quick 4)")
+    parser.add_argument("--iterations", type=int, default=None, help=f"iterations per timed call (default 20; quick {common.QUICK_STEPS_PER_CALL})")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--quick", action="store_true", help="small batches, short chunks, a small buffer")
     parser.add_argument("--json", default=None, help="write the results here")

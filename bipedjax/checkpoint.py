@@ -12,7 +12,9 @@ directory is `<ckpt_dir>/seed_<k>/`, each laid out as below and each loadable on
       host/            orbax JsonSave of the host-side log state (episode count, last 250 rewards)
       replay/          only with --save-replay: StandardSave of the replay buffer (data + ring
                        position and size); bytes per transition x capacity
-    metrics.jsonl, tb/ the run's log (see bipedjax/trainer.py)
+    best/<step>/       the checkpoint of the best in-training evaluation so far (train.eval_interval;
+                       bipedjax/evaluation.py's score), laid out as above without the replay
+    metrics.jsonl, tb/ the run's log (see bipedjax/runlog.py)
 
 A checkpoint is written at every `train.checkpoint_interval` agent steps and at the end; the last
 `train.max_to_keep` are kept. Orbax writes each step into a temporary directory and renames it to
@@ -27,7 +29,9 @@ stored (orbax refuses them); `restore_run` recreates them from the template.
 
 `load_policy(run_dir, step=None) -> (policy, config)`: `policy(obs)` is the jitted deterministic
 actor for one observation (29,) or a batch (N, 29), returning actions in [-1, 1]; `config` is the
-`Config` rebuilt from the JSON. Resume without a saved replay buffer starts from an empty buffer,
+`Config` rebuilt from the JSON. `step` is "best" (the best/ checkpoint), "latest", a step number,
+or None: the best checkpoint when the run has one, else the latest; `policy.which` says which.
+A resume always continues from the latest. Resume without a saved replay buffer starts from an empty buffer,
 which the trainer refills with `train.warmup_steps` of random actions before learning resumes.
 """
 
@@ -36,20 +40,21 @@ from __future__ import annotations
 import dataclasses
 import logging
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional, Tuple
+from typing import Any, Callable, Dict, List, Optional, Tuple, Union
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
 
-from bipedjax.config import Config, ConfigError, from_dict, to_dict
+from bipedjax.config import RESUME_MAY_DIFFER, Config, ConfigError, from_dict, run_dirs, to_dict
+from bipedjax.networks import make_networks
+from bipedjax.robot import ACTION_SIZE
 
 logging.getLogger("absl").setLevel(logging.ERROR)  # orbax's absl warnings about read-only dirs etc.
 
-RESUME_MAY_DIFFER = ("total_steps", "resume", "ckpt_dir", "log_interval", "checkpoint_interval",
-                     "max_to_keep", "progress", "tensorboard", "save_replay")
-"""TrainConfig fields that a resumed run may change; any other difference is refused."""
+BEST = "best"
+"""The sub-directory of a run that holds its best checkpoint."""
 
 
 class CheckpointError(ValueError):
@@ -63,6 +68,11 @@ def manager(run_dir: Path, max_to_keep: int) -> ocp.CheckpointManager:
     run_dir.mkdir(parents=True, exist_ok=True)
     options = ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True, enable_async_checkpointing=False)
     return ocp.CheckpointManager(run_dir, options=options)
+
+
+def best_manager(run_dir: Path) -> ocp.CheckpointManager:
+    """A CheckpointManager for <run_dir>/best/, which keeps only the best evaluation's checkpoint."""
+    return manager(Path(run_dir) / BEST, 1)
 
 
 def _drop_empty(tree):
@@ -141,13 +151,9 @@ def load_config(run_dir: Path, step: Optional[int] = None) -> Config:
         raise CheckpointError(f"checkpoint {run_dir / str(step)} has a config this version cannot read: {err}") from err
 
 
-def seed_dirs(root: Path, num_seeds: int) -> List[Path]:
-    root = Path(root)
-    return [root] if num_seeds == 1 else [root / f"seed_{k}" for k in range(num_seeds)]
-
-
 def config_differences(saved: Config, new: Config) -> List[str]:
-    """Dotted names of the fields that differ, the resumable TrainConfig fields excepted."""
+    """Dotted names of the fields that differ, the resumable TrainConfig fields
+    (`config.RESUME_MAY_DIFFER`) excepted."""
     a, b = to_dict(saved), to_dict(new)
     for d in (a, b):
         for name in RESUME_MAY_DIFFER:
@@ -173,7 +179,7 @@ def _same(x, y) -> bool:
 def check_resume(config: Config, resume_dir: Path) -> List[Tuple[Path, int]]:
     """Refuse a resume whose checkpoint is unusable or whose config differs; returns (dir, step)s."""
     found = []
-    for d in seed_dirs(resume_dir, config.train.num_seeds):
+    for d in run_dirs(resume_dir, config.train.num_seeds):
         d, step = resolve(d)
         saved = load_config(d, step)
         differences = config_differences(saved, config)
@@ -209,31 +215,53 @@ def _refill_empty(template, restored):
         None if t is None else jnp.zeros(t.shape, t.dtype) if g is None else g for t, g in zip(leaves, got)])
 
 
-def restore_run(config: Config, resume_dir: Path, fns) -> Tuple[Any, int, List[Dict[str, Any]]]:
-    """The seed-stacked TrainState, its step and the seeds' host log states, from resume_dir."""
-    from bipedjax.trainer import seed_keys, stack_seeds  # avoids a cycle: trainer imports us lazily
+def restore_run(config: Config, resume_dir: Path, state_template, empty_replay: Callable[[], Any]
+                ) -> Tuple[List[Any], int, List[Dict[str, Any]]]:
+    """Each seed's TrainState, their step and host log states, from resume_dir.
 
+    `state_template` is one seed's TrainState as ShapeDtypeStructs; `empty_replay()` gives the
+    buffer a checkpoint saved without its replay resumes with.
+    """
     found = check_resume(config, resume_dir)
-    batched = jax.eval_shape(fns.init, seed_keys(config))
-    one_seed = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape[1:], x.dtype), batched)
-    state_template = one_seed.replace(replay=None)
+    no_replay = state_template.replace(replay=None)
     states, hosts = [], []
     for d, step in found:
-        items = {"state": ocp.args.StandardRestore(_abstract(_drop_empty(state_template))),
+        items = {"state": ocp.args.StandardRestore(_abstract(_drop_empty(no_replay))),
                  "host": ocp.args.JsonRestore()}
         with_replay = (d / str(step) / "replay").is_dir()
         if with_replay:
-            items["replay"] = ocp.args.StandardRestore(_abstract(one_seed.replay))
+            items["replay"] = ocp.args.StandardRestore(_abstract(state_template.replay))
         restored = _restore(d, step, **items)
-        state = _refill_empty(state_template, restored.state)
-        replay = restored.replay if with_replay else fns.buffer.init()
+        state = _refill_empty(no_replay, restored.state)
+        replay = restored.replay if with_replay else empty_replay()
         states.append(state.replace(replay=replay))
         hosts.append(dict(restored.host or {}))
-    step = found[0][1]
-    return stack_seeds(states), step, hosts
+    return states, found[0][1], hosts
 
 
 # the policy -------------------------------------------------------------------------------
+def select(run_dir: Path, step: Union[int, str, None] = None) -> Tuple[Path, int, str]:
+    """(the directory holding the checkpoint, its step, which: "best" | "latest" | "step") for a
+    run directory and a step choice (see the module docstring)."""
+    run_dir = Path(run_dir)
+    best_dir = run_dir / BEST
+    has_best = best_dir.is_dir() and bool(_steps(best_dir))
+    if step == "best" or (step is None and has_best):
+        if not has_best:
+            raise CheckpointError(f"checkpoint directory {run_dir} has no best checkpoint ({BEST}/ is missing or "
+                                  "empty: the run did not evaluate; train with --eval-interval)")
+        return (*resolve(best_dir), "best")
+    if step in (None, "latest"):
+        return (*resolve(run_dir), "latest")
+    if isinstance(step, str):
+        if not step.isdigit():
+            raise CheckpointError(f"unknown checkpoint step {step!r}: use best, latest or a step number")
+        step = int(step)
+    if has_best and step in _steps(best_dir) and run_dir.is_dir() and step not in _steps(run_dir):
+        return (*resolve(best_dir, step), "best")
+    return (*resolve(run_dir, step), "step")
+
+
 @dataclasses.dataclass(frozen=True)
 class Policy:
     """The deterministic actor of a checkpoint: `policy(obs)` for obs (29,) or (N, 29)."""
@@ -241,27 +269,27 @@ class Policy:
     params: Any
     apply: Callable
     step: int
-    run_dir: Path
+    run_dir: Path  # the run (its metrics.jsonl); the checkpoint itself may be in run_dir/best/
+    which: str = "step"  # "best", "latest" or "step": how `step` was chosen
 
     def __call__(self, obs) -> jax.Array:
         return self.apply(self.params, jnp.asarray(obs, jnp.float32))
 
 
-def load_policy(ckpt_dir, step: Optional[int] = None) -> Tuple[Policy, Config]:
-    """(policy, config) from a run directory's checkpoint (the latest, or `step`).
+def load_policy(ckpt_dir, step: Union[int, str, None] = None) -> Tuple[Policy, Config]:
+    """(policy, config) from a run directory's checkpoint: the best one if the run has one, else
+    the latest; or `step` ("best", "latest" or a step number).
 
     Raises CheckpointError (a ValueError) naming the directory when it is missing, empty, holds
     per-seed runs (pass `<dir>/seed_<k>`), or is corrupt.
     """
-    from bipedjax.networks import make_networks
-    from bipedjax.task import ACTION_SIZE
-
-    run_dir, step = resolve(Path(ckpt_dir), step)
-    config = load_config(run_dir, step)
-    state = _restore(run_dir, step, state=ocp.args.StandardRestore()).state
+    run_dir = Path(ckpt_dir)
+    where, step, which = select(run_dir, step)
+    config = load_config(where, step)
+    state = _restore(where, step, state=ocp.args.StandardRestore()).state
     try:
         actor_params = jax.tree.map(jnp.asarray, state["agent"]["actor_params"])
     except (KeyError, TypeError) as err:
-        raise CheckpointError(f"checkpoint {run_dir / str(step)} holds no actor parameters") from err
+        raise CheckpointError(f"checkpoint {where / str(step)} holds no actor parameters") from err
     actor, _ = make_networks(config.agent, ACTION_SIZE)
-    return Policy(params=actor_params, apply=jax.jit(actor.apply), step=step, run_dir=run_dir), config
+    return Policy(params=actor_params, apply=jax.jit(actor.apply), step=step, run_dir=run_dir, which=which), config

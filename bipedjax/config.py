@@ -8,16 +8,20 @@ config as JSON. `Config.validate()` refuses bad values with a `ConfigError` nami
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any, Dict, Literal, Optional, Tuple
+from typing import Annotated, Any, Dict, List, Literal, Optional, Tuple, get_args
 
 import tyro
 
+from bipedjax.rewards import MIRROR_ODD_TERMS, REWARD_TABLES, TERM_NAMES, reward_scales
+
 DEFAULT_MODEL_PATH = str(Path(__file__).resolve().parent.parent / "models" / "biped.xml")
 
-REWARD_NAMES = ("r1", "r2", "r3")
+RewardName = Literal[tuple(REWARD_TABLES)]  # the names of bipedjax.rewards.REWARD_TABLES
+REWARD_NAMES = get_args(RewardName)
 
 
 class ConfigError(ValueError):
@@ -60,18 +64,34 @@ class EnvConfig:
     it is a time-limit truncation, not a termination."""
     solver_iterations: int = 3
     """Constraint solver (Newton) iterations per physics step, MJX's biggest speed lever on a CPU.
-    At 3 (with 6 line-search iterations) MJX follows MuJoCo C to ~1e-5 m over 1 s of stepping
-    (tests/test_fidelity.py); at 2 the two engines' truncated solves part by centimetres within
-    half a second, and at 1 MJX's physics is visibly wrong. 3 costs ~20% more than 2."""
+    3 (with 6 line-search iterations) is the fewest at which MJX still follows MuJoCo C
+    (tests/test_fidelity.py checks it; benchmarks/solver_sweep.py measures the trade-off)."""
     solver_ls_iterations: int = 6
-    """Line-search iterations per solver iteration (fewer than 6 at 3 iterations also lets MJX and
-    C part ways)."""
+    """Line-search iterations per solver iteration (fewer lets MJX and C part ways at 3 solver
+    iterations)."""
     init_hip_height: float = 0.18
     """Hip height at reset in metres (the example's 18 cm). The knees bend so that the feet rest flat
     on the floor; with dimension noise the torso height follows the sampled leg lengths."""
+    reset_randomize: float = 0.0
+    """Probability that an episode starts from a randomized stance, as the MathWorks example's
+    reset (walkerResetFcn, 0.5 there), instead of the nominal pose at rest: the left foot moves
+    fore-aft by U(+-reset_foot_offset) and the right foot by the opposite amount, both flat on
+    the floor with the hips at the nominal height (joint angles by the legs' inverse
+    kinematics), and with probability reset_velocity_prob the torso starts moving. MathWorks also
+    moves the feet sideways (up to 2.5 cm); this robot's hips have no sideways joint, so here
+    they stay at hip width. 0: always the nominal pose."""
+    reset_foot_offset: float = 0.05
+    """Half-width in metres of the randomized stance's fore-aft foot offset (MathWorks 0.05), for
+    the nominal leg length (it scales with the legs under dimension noise)."""
+    reset_velocity_prob: float = 0.5
+    """Probability that a randomized stance also starts with a torso velocity (MathWorks 0.5)."""
+    reset_forward_speed: float = 0.05
+    """Half-width in m/s of that initial forward velocity U(+-this) (MathWorks 0.05)."""
+    reset_lateral_speed: float = 0.025
+    """Half-width in m/s of that initial lateral velocity U(+-this) (MathWorks 0.025)."""
     init_joint_noise: float = 0.0
-    """Half-width in radians of a uniform perturbation of the initial joint angles (0: the
-    example's fixed initial pose)."""
+    """Half-width in radians of a uniform perturbation of the initial joint angles, on top of the
+    stance (0: none)."""
     fall_height: float = 0.1
     """Terminate when the torso centre falls below this height in metres (the example's 0.1 m; the
     torso centre starts at 0.22 m)."""
@@ -100,7 +120,11 @@ class EnvConfig:
         for name in ("physics_dt", "control_dt", "episode_seconds", "init_hip_height", "fall_height",
                      "max_lateral", "max_roll", "max_pitch", "max_yaw", "max_qvel"):
             _positive(f"env.{name}", getattr(self, name))
-        _nonnegative("env.init_joint_noise", self.init_joint_noise)
+        for name in ("init_joint_noise", "reset_foot_offset", "reset_forward_speed", "reset_lateral_speed"):
+            _nonnegative(f"env.{name}", getattr(self, name))
+        for name in ("reset_randomize", "reset_velocity_prob"):
+            _check(isinstance(getattr(self, name), (int, float)) and 0.0 <= getattr(self, name) <= 1.0,
+                   f"env.{name} must be a probability in [0, 1], got {getattr(self, name)!r}")
         ratio = self.control_dt / self.physics_dt
         _check(abs(ratio - round(ratio)) < 1e-6 and round(ratio) >= 1,
                f"env.control_dt ({self.control_dt}) must be a whole multiple of env.physics_dt ({self.physics_dt})")
@@ -120,7 +144,7 @@ class RewardConfig:
     The paper gives r1's numbers; k1..k9 and b1..b9 are not given, the defaults below are ours.
     """
 
-    name: Literal["r1", "r2", "r3"] = "r3"
+    name: RewardName = "r3"
     """Which reward: r1 (Heess et al., Eq. 10), r2 (Eq. 11) or r3 (the paper's proposal, Eq. 12)."""
 
     # r1 = v_x - 3 y^2 - 50 zhat^2 + 25 Ts/Tf - 0.02 sum(u_{t-1}^2), as printed.
@@ -190,8 +214,6 @@ class RewardConfig:
         for f in dataclasses.fields(self):
             if f.name not in ("name", "extra_scales"):
                 _finite(f"reward.{f.name}", getattr(self, f.name))
-        from bipedjax.rewards import TERM_NAMES  # the term list lives with the term functions
-
         for term, scale in self.extra_scales.items():
             _check(term in TERM_NAMES, f"reward.extra_scales: unknown reward term {term!r}; known terms: {', '.join(TERM_NAMES)}")
             _finite(f"reward.extra_scales[{term!r}]", scale)
@@ -240,8 +262,7 @@ class RandomizeConfig:
     """Upper clip of every multiplicative factor."""
 
     def validate(self) -> None:
-        for kind in ("contact_stiffness", "contact_damping", "friction", "leg_length", "foot_size",
-                     "torso_size", "mass"):
+        for kind in NOISE_KINDS:
             _nonnegative(f"randomize.{kind}_std", getattr(self, f"{kind}_std"))
         _positive("randomize.min_scale", self.min_scale)
         _finite("randomize.max_scale", self.max_scale)
@@ -249,8 +270,14 @@ class RandomizeConfig:
                f"randomize: need min_scale <= 1 <= max_scale, got {self.min_scale}, {self.max_scale}")
 
 
-ALGO_NAMES = ("ddpg",)
-NOISE_NAMES = ("ou", "gaussian", "none")
+NOISE_KINDS = tuple(f.name for f in dataclasses.fields(RandomizeConfig)
+                    if f.type in ("bool", bool) and f.name != "enabled")
+"""The kinds of parameter noise: each is a switch of `RandomizeConfig` with its `<kind>_std`."""
+
+AlgoName = Literal["ddpg", "td3"]
+ALGO_NAMES = get_args(AlgoName)
+NoiseName = Literal["ou", "gaussian", "none"]
+NOISE_NAMES = get_args(NoiseName)
 
 
 def _int_at_least(name: str, value: Any, low: int) -> None:
@@ -266,11 +293,13 @@ def _sizes(name: str, value: Any) -> None:
 
 @dataclass(frozen=True)
 class AgentConfig:
-    """The learner: networks, optimizers and the DDPG update (the paper's Table 1, the MathWorks
-    example's options). TD3 reuses these fields."""
+    """The learner: networks, optimizers and the update (the paper's Table 1, the MathWorks
+    example's options). DDPG and TD3 share every field but the TD3 ones at the end."""
 
-    algo: Literal["ddpg"] = "ddpg"
-    """Learning algorithm (ddpg: the paper's Table 1; td3 comes with its own issue)."""
+    algo: AlgoName = "ddpg"
+    """Learning algorithm: ddpg (the paper's Table 1) or td3 (Fujimoto et al.: twin critics,
+    clipped double-Q target with target policy smoothing, delayed actor and target updates;
+    the paper's and MathWorks' second agent)."""
     actor_hidden: Tuple[int, ...] = (400, 300)
     """Actor hidden layer sizes, each followed by ReLU: obs -> 400 -> 300 -> 6 -> tanh (MathWorks)."""
     critic_hidden: Tuple[int, ...] = (400, 300)
@@ -298,7 +327,24 @@ class AgentConfig:
     batch_size: int = 256
     """Minibatch size of each gradient update (256)."""
     tau: float = 5e-3
-    """Target smoothing factor: target <- tau * online + (1 - tau) * target after each update (5e-3)."""
+    """Target smoothing factor: target <- tau * online + (1 - tau) * target after each actor
+    update (5e-3)."""
+    critic_layer_norm: bool = False
+    """Layer normalization before each ReLU of the critic (a common stabilizer of off-policy
+    critics; the paper's critic has none)."""
+    mirror_batches: bool = False
+    """Use the robot's left-right mirror symmetry: the second half of every minibatch is the
+    mirror image of the first half (states, actions and next states mirrored, `task.mirror_obs`
+    and `task.mirror_action`; rewards are symmetric), so the critic and actor learn both sides
+    of every transition (batch_size must be even)."""
+    policy_delay: int = 2
+    """TD3: critic updates per actor update; the target networks move with the actor (MathWorks'
+    PolicyUpdateFrequency and TargetUpdateFrequency, 2). It must divide updates_per_step."""
+    target_noise: float = 0.2
+    """TD3: std of the Gaussian noise added to the target actor's action in the critic target
+    (target policy smoothing; MathWorks 0.2)."""
+    target_noise_clip: float = 0.5
+    """TD3: the smoothing noise is clipped to +-this before it is added (MathWorks 0.5)."""
 
     def validate(self) -> None:
         _check(self.algo in ALGO_NAMES, f"agent.algo: unknown algorithm {self.algo!r}; choose one of {', '.join(ALGO_NAMES)}")
@@ -312,6 +358,11 @@ class AgentConfig:
         _check(0.0 <= self.discount <= 1.0, f"agent.discount must be in [0, 1], got {self.discount!r}")
         _check(self.tau <= 1.0, f"agent.tau must be in (0, 1], got {self.tau!r}")
         _int_at_least("agent.batch_size", self.batch_size, 1)
+        _int_at_least("agent.policy_delay", self.policy_delay, 1)
+        _check(not self.mirror_batches or self.batch_size % 2 == 0,
+               f"agent.batch_size ({self.batch_size}) must be even with agent.mirror_batches")
+        _nonnegative("agent.target_noise", self.target_noise)
+        _nonnegative("agent.target_noise_clip", self.target_noise_clip)
 
 
 @dataclass(frozen=True)
@@ -319,7 +370,7 @@ class ExplorationConfig:
     """Action noise added to the actor's output while training (parameter-space noise is
     `RandomizeConfig`)."""
 
-    noise: Literal["ou", "gaussian", "none"] = "ou"
+    noise: NoiseName = "ou"
     """ou: Ornstein-Uhlenbeck per env and action, x <- x + theta (mu - x) Ts + sigma sqrt(Ts) N(0, 1)
     (MathWorks' discretization, Ts = env.control_dt), reset to 0 at each episode start; gaussian:
     i.i.d. sigma N(0, 1) each step; none: the deterministic actor (ablations)."""
@@ -354,10 +405,9 @@ class TrainConfig:
     """
 
     num_envs: int = 64
-    """Number of parallel envs (each iteration steps all of them once). 64 with 4 updates per
-    iteration gives DDPG one update per 16 new transitions: on 2 CPU cores a 2M-step run then makes
-    ~125k updates, which taught the default r3 a forward shuffle (benchmarks/results/walking.md);
-    256 envs with 1 update per iteration steps faster but makes only ~8k updates and does not learn."""
+    """Number of parallel envs (each iteration steps all of them once). With updates_per_step it
+    sets how often each transition is replayed: 64 envs x 4 updates is one update per 16 new
+    transitions (benchmarks/results/walking.md compares regimes)."""
     total_steps: int = 2_000_000
     """Training budget in agent steps summed over all envs (rounded up to whole chunks)."""
     seed: int = 0
@@ -380,7 +430,16 @@ class TrainConfig:
     """Agent steps between checkpoints (at the next chunk boundary); one is always written at the
     end. 0: only at the end."""
     max_to_keep: int = 3
-    """Checkpoints kept per run (older ones are deleted)."""
+    """Checkpoints kept per run (older ones are deleted); the best one is kept apart in best/."""
+    eval_interval: int = 0
+    """Agent steps between evaluations inside training (at the next chunk boundary, and one at the
+    end): deterministic episodes scored by `bipedjax.evaluation`, logged as eval/*, and the best
+    score's checkpoint kept in <run dir>/best/. 0: no evaluation."""
+    eval_episodes: int = 20
+    """Episodes per evaluation inside training (full length Tf, batched on MJX)."""
+    eval_seed: int = 1000
+    """Seed of the evaluation episodes' keys (the same episodes at every evaluation; evaluate.py
+    uses other keys by default, so a checkpoint chosen here is judged on fresh episodes)."""
     ckpt_dir: str = "ckpt"
     """Run directory: checkpoints (<step>/ sub-dirs), metrics.jsonl and tb/ (TensorBoard)."""
     save_replay: bool = False
@@ -398,13 +457,30 @@ class TrainConfig:
     def validate(self) -> None:
         for name, low in (("num_envs", 1), ("total_steps", 1), ("num_seeds", 1), ("updates_per_step", 0),
                           ("warmup_steps", 0), ("replay_capacity", 1), ("chunk_iterations", 1),
-                          ("log_interval", 1), ("checkpoint_interval", 0), ("max_to_keep", 1)):
+                          ("log_interval", 1), ("checkpoint_interval", 0), ("max_to_keep", 1),
+                          ("eval_interval", 0), ("eval_episodes", 1), ("eval_seed", 0)):
             _int_at_least(f"train.{name}", getattr(self, name), low)
         _check(isinstance(self.seed, int) and not isinstance(self.seed, bool) and 0 <= self.seed < 2**31,
                f"train.seed must be an integer in [0, 2^31), got {self.seed!r}")
         _check(self.replay_capacity >= self.num_envs,
                f"train.replay_capacity ({self.replay_capacity}) must hold at least one step of all envs (num_envs {self.num_envs})")
         _check(isinstance(self.ckpt_dir, str) and self.ckpt_dir != "", "train.ckpt_dir must be a non-empty path")
+
+
+HOST_FIELDS = ("total_steps", "seed", "ckpt_dir", "resume", "log_interval", "checkpoint_interval",
+               "max_to_keep", "save_replay", "progress", "tensorboard", "eval_interval", "eval_episodes",
+               "eval_seed")
+"""TrainConfig fields that never enter the compiled training program: runs differing only in
+them share one program (`bipedjax.trainer`'s memo). A resume may change all of them but `seed`
+(`RESUME_MAY_DIFFER`), since the restored state carries on the seed's random streams."""
+RESUME_MAY_DIFFER = tuple(name for name in HOST_FIELDS if name != "seed")
+
+
+def run_dirs(root, num_seeds: int) -> List[Path]:
+    """Where each seed of a run logs and checkpoints: `root` itself for one seed, else
+    `root/seed_<k>` (each loadable on its own)."""
+    root = Path(root)
+    return [root] if num_seeds == 1 else [root / f"seed_{k}" for k in range(num_seeds)]
 
 
 @dataclass(frozen=True)
@@ -430,6 +506,16 @@ class Config:
             part = getattr(self, f.name)
             if hasattr(part, "validate"):
                 part.validate()
+        if self.agent.mirror_batches:
+            odd = [t for t, scale in reward_scales(self.reward).items() if t in MIRROR_ODD_TERMS and scale != 0]
+            _check(not odd, f"agent.mirror_batches needs a mirror-symmetric reward, but reward {self.reward.name} "
+                            f"weighs {', '.join(odd)}, which changes sign in the mirror image")
+        if self.agent.algo == "td3":
+            # TD3's update scans groups of policy_delay critic updates and one actor update
+            # (`bipedjax.td3`), so an iteration's updates come in whole groups.
+            _check(self.train.updates_per_step % self.agent.policy_delay == 0,
+                   f"agent.policy_delay ({self.agent.policy_delay}) must divide train.updates_per_step "
+                   f"({self.train.updates_per_step}) for td3")
         return self
 
 
@@ -452,9 +538,71 @@ def _from_dict(cls, data: Dict[str, Any]):
     return cls(**kwargs)
 
 
+LEGACY_VALUES = {
+    "env.reset_randomize": 0.0,
+    "agent.critic_layer_norm": False,
+    "agent.mirror_batches": False,
+    "train.eval_interval": 0,
+}
+"""Fields added after configs were first saved with checkpoints, and the value that reproduces the
+behaviour from before they existed: a saved config without one reads as that value, not as
+today's default."""
+
+
 def from_dict(data: Dict[str, Any], cls=Config):
-    """Rebuild a config from `to_dict` output; unknown keys are refused."""
+    """Rebuild a config from `to_dict` output; unknown keys are refused, and fields the data
+    predates take their `LEGACY_VALUES`."""
+    if cls is Config:
+        data = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
+        for path, value in LEGACY_VALUES.items():
+            section, name = path.split(".")
+            if isinstance(data.get(section), dict):
+                data[section].setdefault(name, value)
     return _from_dict(cls, data)
+
+
+def get_path(config: Any, path: str) -> Any:
+    """`get_path(cfg, "randomize.friction_std")`: a nested field's value (ConfigError if unknown)."""
+    value = config
+    for part in path.split("."):
+        names = {f.name for f in dataclasses.fields(value)} if dataclasses.is_dataclass(value) else set()
+        _check(part in names, f"unknown config key {path!r} (no field {part!r} in {type(value).__name__})")
+        value = getattr(value, part)
+    return value
+
+
+def parse_like(current: Any, text: str, name: str) -> Any:
+    """The text of a command-line override as the type of the value it replaces: booleans
+    (true/false/on/off/1/0/yes/no), ints, floats, tuples (comma-separated or a JSON list), dicts
+    (a JSON object) and strings."""
+    try:
+        if isinstance(current, bool):
+            lowered = text.lower()
+            if lowered not in ("true", "false", "on", "off", "1", "0", "yes", "no"):
+                raise ValueError("expected true or false")
+            return lowered in ("true", "on", "1", "yes")
+        if isinstance(current, int):
+            return int(text)
+        if isinstance(current, float):
+            return float(text)
+        if isinstance(current, (tuple, list)):
+            value = json.loads(text) if text.startswith("[") else [v for v in text.split(",") if v]
+            return tuple(type(current[0])(v) for v in value) if current else tuple(value)
+        if isinstance(current, dict):
+            value = json.loads(text)
+            if not isinstance(value, dict):
+                raise ValueError("expected a JSON object")
+            return value
+        return text
+    except (ValueError, TypeError) as err:
+        raise ConfigError(f"{name}={text}: {err}") from None
+
+
+def override(config: Any, path: str, text: str) -> Tuple[Any, Any]:
+    """(config with the field at `path` set from `text`, the parsed value): the KEY=VALUE
+    overrides of evaluate.py, typed as the field they replace."""
+    value = parse_like(get_path(config, path), text, path)
+    return replace_path(config, path, value), value
 
 
 def replace_path(config: Any, path: str, value: Any) -> Any:
@@ -471,14 +619,14 @@ def replace_path(config: Any, path: str, value: Any) -> Any:
 
 @dataclass(frozen=True)
 class GaitConfig:
-    """Thresholds of the gait classifier (`bipedjax.analysis.classify_gait`, where the rule is
+    """Thresholds of the gait classifier (`bipedjax.gait.classify_gait`, where the rule is
     documented) that sorts evaluation episodes into the paper's res1..res4. Lengths relative to
     the leg are in leg lengths L = thigh + shank (0.2 m for the nominal robot). `evaluate.py
     --override gait.<field>=<value>` changes them."""
 
     contact_height: float = 0.001
     """A foot is on the ground while the lowest point of its box is below this, in metres (the
-    standing feet sink about 0.2 mm into MuJoCo's soft floor)."""
+    standing feet sink slightly into MuJoCo's soft floor)."""
     min_swing_steps: int = 2
     """A touchdown (a step) needs at least this many control steps (2 = 50 ms) in the air before
     it; shorter flights are contact chatter."""

@@ -1,6 +1,7 @@
 """DDPG (Lillicrap et al.; the paper's Table 1): losses, gradient step, soft target updates.
 
-One `update(state, batch)` is Table 1's lines 10-12 on one minibatch of N transitions:
+A `bipedjax.learner.Learner`. One `update(state, batch, key)` is Table 1's lines 10-12 on one
+minibatch of N transitions (DDPG draws no noise in its update; the key is unused):
 
   line 10 (Eq. 7), critic:  y_i = r_i + gamma (1 - d_i) Q'(s'_i, mu'(s'_i))
                             L_Q = 1/N sum_i (y_i - Q(s_i, a_i))^2 + lambda_Q / 2 sum W_Q^2
@@ -16,14 +17,14 @@ L2 regularization is an explicit loss term over the weight matrices (not biases)
 W^2, as MATLAB's L2RegularizationFactor that the MathWorks example sets (critic 2e-4, actor 1e-5),
 so its gradient lambda W goes through the gradient clipping and Adam's scaling with the rest; it
 is not optax.adamw's decoupled decay. Each network's optimizer is
-optax.chain(clip_by_global_norm(grad_clip), adam(lr)); MATLAB's default "l2norm" threshold clips
+optax.chain(clip_by_global_norm(grad_clip), adam(lr)) (`learner.make_optimizer`); MATLAB's default "l2norm" threshold clips
 each parameter array's gradient separately, the global norm clips them together (a documented
 deviation; both bound the step).
 """
 
 from __future__ import annotations
 
-from typing import Any, Dict, Tuple
+from typing import Any, Callable, Dict, Tuple
 
 import jax
 import jax.numpy as jnp
@@ -31,6 +32,7 @@ import optax
 from flax import struct
 
 from bipedjax.config import AgentConfig
+from bipedjax.learner import Metrics, gradient_step, make_optimizer, scan_updates
 from bipedjax.networks import l2_penalty, make_networks
 from bipedjax.replay import Transition
 
@@ -48,11 +50,6 @@ class AgentState:
     updates: jax.Array  # () int32, gradient updates done
 
 
-def make_optimizer(lr: float, grad_clip: float) -> optax.GradientTransformation:
-    adam = optax.adam(lr)
-    return optax.chain(optax.clip_by_global_norm(grad_clip), adam) if grad_clip > 0 else adam
-
-
 class DDPG:
     """The DDPG learner as pure functions over `AgentState`; the config is static."""
 
@@ -63,6 +60,8 @@ class DDPG:
         self.actor, self.critic = make_networks(cfg, action_size)
         self.actor_opt = make_optimizer(cfg.actor_lr, cfg.grad_clip)
         self.critic_opt = make_optimizer(cfg.critic_lr, cfg.grad_clip)
+        self.critic_step = gradient_step(self.critic_loss, self.critic_opt)
+        self.actor_step = gradient_step(self.actor_loss, self.actor_opt)
 
     # setup -------------------------------------------------------------------------------
     def init(self, key: jax.Array) -> AgentState:
@@ -86,11 +85,17 @@ class DDPG:
         """The deterministic action mu(obs), (..., obs_dim) -> (..., action_dim)."""
         return self.actor.apply(actor_params, obs)
 
+    def policy_params(self, state: AgentState):
+        return state.actor_params
+
     def q_value(self, critic_params, obs: jax.Array, action: jax.Array) -> jax.Array:
         return self.critic.apply(critic_params, obs, action)
 
+    def critic_value(self, state: AgentState, obs: jax.Array, action: jax.Array) -> jax.Array:
+        return self.q_value(state.critic_params, obs, action)
+
     # losses ------------------------------------------------------------------------------
-    def critic_target(self, state: AgentState, batch: Transition) -> jax.Array:
+    def critic_target(self, state: AgentState, batch: Transition, key: jax.Array = None) -> jax.Array:
         """y = r + gamma (1 - done) Q'(s', mu'(s')): truncations bootstrap, terminations do not."""
         next_action = self.policy(state.target_actor_params, batch.next_obs)
         next_q = self.q_value(state.target_critic_params, batch.next_obs, next_action)
@@ -100,39 +105,47 @@ class DDPG:
         q = self.q_value(critic_params, batch.obs, batch.action)  # (N,)
         td_loss = jnp.mean(jnp.square(target - q))
         loss = td_loss + 0.5 * self.cfg.critic_l2 * l2_penalty(critic_params)
-        return loss, {"critic_loss": td_loss, "q_mean": jnp.mean(q), "target_mean": jnp.mean(target)}
+        return loss, {"losses/critic": td_loss, "q/mean": jnp.mean(q), "q/target": jnp.mean(target)}
 
     def actor_loss(self, actor_params, critic_params, batch: Transition) -> Tuple[jax.Array, Dict]:
         q = self.q_value(critic_params, batch.obs, self.policy(actor_params, batch.obs))  # (N,)
         pg_loss = -jnp.mean(q)
         loss = pg_loss + 0.5 * self.cfg.actor_l2 * l2_penalty(actor_params)
-        return loss, {"actor_loss": pg_loss}
+        return loss, {"losses/actor": pg_loss}
 
     # update ------------------------------------------------------------------------------
-    def update(self, state: AgentState, batch: Transition) -> Tuple[AgentState, Dict[str, jax.Array]]:
-        """Table 1 lines 10-12 on one minibatch."""
-        target = jax.lax.stop_gradient(self.critic_target(state, batch))
-        (_, critic_metrics), critic_grads = jax.value_and_grad(self.critic_loss, has_aux=True)(
-            state.critic_params, target, batch)
-        critic_params, critic_opt_state = _apply(self.critic_opt, critic_grads, state.critic_opt_state, state.critic_params)
+    def critic_update(self, state: AgentState, batch: Transition, key: jax.Array) -> Tuple[AgentState, Metrics]:
+        """Table 1 line 10: one critic step on the TD target (counts as one update)."""
+        target = jax.lax.stop_gradient(self.critic_target(state, batch, key))
+        critic_params, critic_opt_state, metrics = self.critic_step(
+            state.critic_params, state.critic_opt_state, target, batch)
+        return state.replace(critic_params=critic_params, critic_opt_state=critic_opt_state,
+                             updates=state.updates + 1), metrics
 
-        (_, actor_metrics), actor_grads = jax.value_and_grad(self.actor_loss, has_aux=True)(
-            state.actor_params, critic_params, batch)
-        actor_params, actor_opt_state = _apply(self.actor_opt, actor_grads, state.actor_opt_state, state.actor_params)
+    def actor_critic_params(self, state: AgentState):
+        """The critic whose gradient the actor follows."""
+        return state.critic_params
 
+    def actor_update(self, state: AgentState, batch: Transition) -> Tuple[AgentState, Metrics]:
+        """Table 1 lines 11-12: one actor step against the current critic, then every target
+        network moves by tau towards its online network."""
+        actor_params, actor_opt_state, metrics = self.actor_step(
+            state.actor_params, state.actor_opt_state, self.actor_critic_params(state), batch)
         tau = self.cfg.tau
         state = state.replace(
             actor_params=actor_params,
-            critic_params=critic_params,
             target_actor_params=optax.incremental_update(actor_params, state.target_actor_params, tau),
-            target_critic_params=optax.incremental_update(critic_params, state.target_critic_params, tau),
+            target_critic_params=optax.incremental_update(state.critic_params, state.target_critic_params, tau),
             actor_opt_state=actor_opt_state,
-            critic_opt_state=critic_opt_state,
-            updates=state.updates + 1,
         )
+        return state, metrics
+
+    def update(self, state: AgentState, batch: Transition, key: jax.Array) -> Tuple[AgentState, Metrics]:
+        """Table 1 lines 10-12 on one minibatch."""
+        state, critic_metrics = self.critic_update(state, batch, key)
+        state, actor_metrics = self.actor_update(state, batch)
         return state, {**critic_metrics, **actor_metrics}
 
-
-def _apply(optimizer: optax.GradientTransformation, grads, opt_state, params):
-    updates, opt_state = optimizer.update(grads, opt_state, params)
-    return optax.apply_updates(params, updates), opt_state
+    def learn(self, state: AgentState, sample: Callable[[jax.Array], Transition], keys: jax.Array):
+        """len(keys) updates, each on a minibatch sample(key); the metrics' means."""
+        return scan_updates(self.update, state, sample, keys)

@@ -1,12 +1,14 @@
 """The biped as a Gymnasium env over MuJoCo's C engine: `gymnasium.make("bipedjax/Biped-v0")`.
 
-The same task as the MJX env (`bipedjax.env.BipedEnv`), computed by the same pure functions:
-observations (`task.observe`), reward terms and scales (`bipedjax.rewards`), termination and the
-blow-up check (`task.is_terminated`, `task.is_blown_up`), the parameter-space noise
-(`randomize.sample_params` and `randomize.model_fields`, copied into this env's `MjModel` at
-every reset) and the reset pose (`BipedEnv.initial_qpos`). Only the physics differs: `mj_step`
-in float64 instead of `mjx.step` in float32. `tests/test_gym.py` checks that both envs give the
+The same task as the MJX env (`bipedjax.env.BipedEnv`): both call `bipedjax.task.Task` for the
+episode draws (physics parameters, copied into this env's `MjModel` at every reset, and the reset
+pose) and for each step's observations, reward terms and termination. Only the physics differs:
+`mj_step` in float64 instead of `mjx.step` in float32. `tests/test_gym.py` checks that both envs give the
 same observations and rewards for the same state and action.
+
+Importing this module registers the env with Gymnasium (`import bipedjax.gym`, or
+`gymnasium.make("bipedjax.gym:bipedjax/Biped-v0")`, which imports it); `import bipedjax` alone
+does not import Gymnasium.
 
 Keys: `reset(seed=...)` seeds Gymnasium's generator, from which each reset draws a JAX key;
 `reset(options={"key": key})` uses a JAX key directly and then draws exactly the physics
@@ -37,42 +39,32 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from bipedjax import task
-from bipedjax.config import Config, to_dict
-from bipedjax.env import BipedEnv, load_model
-from bipedjax.randomize import PhysicsParams, model_fields
+from bipedjax.config import Config, from_dict, to_dict
+from bipedjax.randomize import PhysicsParams, scale_params
+from bipedjax.robot import ACTION_SIZE, load_model
+from bipedjax.task import OBS_SIZE, Task, observe
 
 ENV_ID = "bipedjax/Biped-v0"
 
 
-class _TaskFunctions:
-    """The shared task functions, jitted once per config (they take numpy arrays)."""
+class _JittedTask:
+    """A config's task with its per-step functions jitted once (they take numpy arrays)."""
 
     def __init__(self, config: Config):
-        self.mjx_env = BipedEnv(config, auto_reset=False)  # for initial_qpos, layout, nominal
-        self.reset = jax.jit(self._reset)
-        self.model_fields = jax.jit(lambda params: model_fields(self.mjx_env.nominal, params))
-        self.step = jax.jit(self._step)
-
-    def _reset(self, rng):
-        """BipedEnv.reset's draws: (params, qpos, z0, obs) for a JAX key."""
-        return self.mjx_env.draw_episode(rng)[:4]
-
-    def _step(self, *args):
-        """BipedEnv.step's task part, after the physics: (obs, reward, terms, terminated, blown_up)."""
-        return self.mjx_env.task_step(*args)
+        self.task = Task(config)
+        self.draw_episode = jax.jit(self.task.draw_episode)
+        self.physics_fields = jax.jit(self.task.physics_fields)
+        self.step = jax.jit(self.task.step)
 
 
 @functools.lru_cache(maxsize=8)
-def _task_functions(config_json: str) -> _TaskFunctions:
-    from bipedjax.config import from_dict
-
-    return _TaskFunctions(from_dict(json.loads(config_json)))
+def _jitted_task(config_json: str) -> _JittedTask:
+    return _JittedTask(from_dict(json.loads(config_json)))
 
 
-def task_functions(config: Config) -> _TaskFunctions:
-    """The jitted task functions for a config, shared by every env built with an equal config."""
-    return _task_functions(json.dumps(to_dict(config), sort_keys=True))
+def jitted_task(config: Config) -> _JittedTask:
+    """The jitted task for a config, shared by every env built with an equal config."""
+    return _jitted_task(json.dumps(to_dict(config), sort_keys=True))
 
 
 class BipedGymEnv(gymnasium.Env):
@@ -97,25 +89,25 @@ class BipedGymEnv(gymnasium.Env):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.config.env.control_dt))}
-        self._fns = task_functions(self.config)
-        mjx_env = self._fns.mjx_env
-        self.model = load_model(self.config)  # this env's own copy: reset writes its noise into it
+        self._fns = jitted_task(self.config)
+        self.task = self._fns.task
+        self.model = load_model(self.config.env)  # this env's own copy: reset writes its noise into it
         self.data = mujoco.MjData(self.model)
-        self.layout = mjx_env.layout
+        self.layout = self.task.layout
         self.substeps = self.config.env.substeps
         self.episode_steps = self.config.env.episode_steps
         self.dt = self.config.env.control_dt
-        self.reward_scales = dict(mjx_env.reward_scales)
+        self.reward_scales = dict(self.task.reward_scales)
 
-        self.observation_space = gymnasium.spaces.Box(-np.inf, np.inf, (task.OBS_SIZE,), np.float32)
-        self.action_space = gymnasium.spaces.Box(-1.0, 1.0, (task.ACTION_SIZE,), np.float32)
+        self.observation_space = gymnasium.spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float32)
+        self.action_space = gymnasium.spaces.Box(-1.0, 1.0, (ACTION_SIZE,), np.float32)
 
         self._width, self._height, self._camera = width, height, camera
         self._renderer: Optional[mujoco.Renderer] = None
         self.params: Optional[PhysicsParams] = None
         self._z0 = np.float32(0.0)
-        self._obs = np.zeros(task.OBS_SIZE, np.float32)
-        self._prev_action = np.zeros(task.ACTION_SIZE, np.float32)
+        self._obs = np.zeros(OBS_SIZE, np.float32)
+        self._prev_action = np.zeros(ACTION_SIZE, np.float32)
         self._step_count = 0
 
     # Gymnasium interface ------------------------------------------------------------------
@@ -123,7 +115,7 @@ class BipedGymEnv(gymnasium.Env):
         """A new episode.
 
         options: {"key": a JAX PRNG key} replays `BipedEnv.reset(key)`; {"param_scale": {kind:
-        factor}} multiplies the drawn physics factors of `SCALABLE_PARAMS` kinds (e.g. friction
+        factor}} multiplies the drawn physics factors of `randomize.SCALABLE_KINDS` (e.g. friction
         0.5: half the friction), to test conditions not seen in training.
         """
         super().reset(seed=seed)
@@ -131,22 +123,22 @@ class BipedGymEnv(gymnasium.Env):
         key = options.get("key")
         if key is None:
             key = jax.random.PRNGKey(int(self.np_random.integers(0, 2**31 - 1)))
-        params, qpos, z0, obs = self._fns.reset(key)
-        params = scale_params(params, options.get("param_scale") or {})
+        episode = self._fns.draw_episode(key)
+        params = scale_params(episode.params, options.get("param_scale") or {})
         self.params = jax.tree.map(np.asarray, params)
-        for name, value in self._fns.model_fields(params).items():  # as the MJX env's model has it
-            getattr(self.model, name)[...] = np.asarray(value)
+        self.task.write_physics(self.model, params, self._fns.physics_fields)
         mujoco.mj_resetData(self.model, self.data)
-        self.data.qpos[:] = np.asarray(qpos)
+        self.data.qpos[:] = np.asarray(episode.qpos)
+        self.data.qvel[:] = np.asarray(episode.qvel)
         mujoco.mj_forward(self.model, self.data)
-        self._z0 = np.asarray(z0)
-        self._obs = np.asarray(obs)
-        self._prev_action = np.zeros(task.ACTION_SIZE, np.float32)
+        self._z0 = np.asarray(episode.z0)
+        self._obs = np.asarray(episode.obs)
+        self._prev_action = np.zeros(ACTION_SIZE, np.float32)
         self._step_count = 0
         return self._obs.copy(), self._info({}, False)
 
     def step(self, action):
-        action = np.clip(np.asarray(action, np.float32).reshape(task.ACTION_SIZE), -1.0, 1.0)
+        action = np.clip(np.asarray(action, np.float32).reshape(ACTION_SIZE), -1.0, 1.0)
         prev_qvel = self.data.qvel.copy()
         warnings_before = self._bad_physics_warnings()
         self.data.ctrl[:] = action
@@ -196,7 +188,7 @@ class BipedGymEnv(gymnasium.Env):
             self._prev_action = np.asarray(prev_action, np.float32)
         if z0 is not None:
             self._z0 = np.asarray(z0, np.float32)
-        self._obs = np.asarray(task.observe(
+        self._obs = np.asarray(observe(
             jnp.asarray(self.data.qpos, jnp.float32), jnp.asarray(self.data.qvel, jnp.float32),
             jnp.asarray(self._prev_action), self._z0, self.layout))
         return self._obs.copy()
@@ -208,21 +200,6 @@ class BipedGymEnv(gymnasium.Env):
         return {"step": self._step_count, "nonfinite": nonfinite, "z0": float(self._z0),
                 "params": _params_dict(self.params),
                 **terms}
-
-
-SCALABLE_PARAMS = ("contact_stiffness", "contact_damping", "friction", "mass")
-"""Physics factors that `scale_params` may change after the draw: those that leave the reset
-pose alone (the dimensions set the initial torso height, so scaling them would need a new pose)."""
-
-
-def scale_params(params: PhysicsParams, scale: Dict[str, float]) -> PhysicsParams:
-    """The drawn factors times `scale` ({kind: factor}, kinds in SCALABLE_PARAMS)."""
-    for kind, factor in scale.items():
-        if kind not in SCALABLE_PARAMS:
-            raise ValueError(f"cannot scale physics parameter {kind!r}; choose from {', '.join(SCALABLE_PARAMS)}")
-        if not (isinstance(factor, (int, float)) and np.isfinite(factor) and factor > 0):
-            raise ValueError(f"physics scale {kind}={factor!r} must be a number > 0")
-    return params.replace(**{k: getattr(params, k) * jnp.float32(v) for k, v in scale.items()})
 
 
 def _params_dict(params: Optional[PhysicsParams]) -> Dict[str, float]:

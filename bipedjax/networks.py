@@ -55,20 +55,23 @@ class Actor(nn.Module):
 
 
 class Critic(nn.Module):
-    """Q(obs, action): observation path and action path, added, ReLU, linear output."""
+    """Q(obs, action): observation path and action path, added, ReLU, linear output; with
+    `layer_norm`, a LayerNorm before each ReLU."""
 
     hidden: Sequence[int] = (400, 300)
     final_init: float = 5e-3
+    layer_norm: bool = False
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:  # (..., obs), (..., act) -> (...)
+        norm = (lambda name: nn.LayerNorm(name=name)) if self.layer_norm else (lambda name: (lambda h: h))
         x = obs
         *inner, last = self.hidden
         for i, size in enumerate(inner):
-            x = nn.relu(fan_in_dense(size, x.shape[-1], f"obs_{i}")(x))
+            x = nn.relu(norm(f"norm_{i}")(fan_in_dense(size, x.shape[-1], f"obs_{i}")(x)))
         x = fan_in_dense(last, x.shape[-1], f"obs_{len(inner)}")(x)  # no ReLU before the add
         a = fan_in_dense(last, action.shape[-1], "action")(action)
-        h = nn.relu(x + a)
+        h = nn.relu(norm(f"norm_{len(inner)}")(x + a))
         limit = self.final_init
         q = nn.Dense(1, kernel_init=uniform_init(limit), bias_init=uniform_init(limit), name="out")(h)
         return q[..., 0]
@@ -77,7 +80,8 @@ class Critic(nn.Module):
 def make_networks(agent: AgentConfig, action_size: int):
     """(actor, critic) modules sized by the config."""
     actor = Actor(action_size=action_size, hidden=tuple(agent.actor_hidden), final_init=agent.actor_final_init)
-    critic = Critic(hidden=tuple(agent.critic_hidden), final_init=agent.critic_final_init)
+    critic = Critic(hidden=tuple(agent.critic_hidden), final_init=agent.critic_final_init,
+                    layer_norm=agent.critic_layer_norm)
     return actor, critic
 
 

@@ -20,7 +20,7 @@ as in MuJoCo Playground's randomizers: they only soften the constraints slightly
 
 from __future__ import annotations
 
-from typing import Dict, NamedTuple
+from typing import Any, Dict, NamedTuple, Optional
 
 import jax
 import jax.numpy as jnp
@@ -28,9 +28,13 @@ import mujoco
 import numpy as np
 from flax import struct
 
-from bipedjax.config import RandomizeConfig
+from bipedjax.config import NOISE_KINDS, RandomizeConfig
 
-KINDS = ("contact_stiffness", "contact_damping", "friction", "leg_length", "foot_size", "torso_size", "mass")
+KINDS = NOISE_KINDS
+POSE_KINDS = ("leg_length", "foot_size", "torso_size")
+"""Kinds that change the reset pose (the dimensions set the initial torso height)."""
+SCALABLE_KINDS = tuple(kind for kind in KINDS if kind not in POSE_KINDS)
+"""Kinds that `scale_params` may change after the draw: those that leave the reset pose alone."""
 
 
 @struct.dataclass
@@ -190,6 +194,27 @@ def model_fields(nominal: Nominal, p: PhysicsParams) -> Dict[str, jax.Array]:
     }
 
 
+class LegGeometry(NamedTuple):
+    """The lengths that place the feet (m): each a scalar, numpy for the nominal robot."""
+
+    thigh: Any  # hip to knee
+    shank: Any  # knee to ankle
+    foot: Any  # ankle to sole
+    hip_drop: Any  # torso centre down to the hip joints
+
+
+def leg_geometry(nominal: Nominal, p: Optional[PhysicsParams] = None) -> LegGeometry:
+    """The leg's lengths of the nominal model, or under the factors `p`."""
+    n = nominal
+    thigh = -n.body_pos[n.shank_bodies[0], 2]
+    shank = -n.body_pos[n.foot_bodies[0], 2]
+    foot = -(n.geom_pos[n.foot_geoms[0], 2] - n.geom_size[n.foot_geoms[0], 2])
+    hip_drop = -n.body_pos[n.thigh_bodies[0], 2]
+    if p is None:
+        return LegGeometry(thigh, shank, foot, hip_drop)
+    return LegGeometry(thigh * p.thigh_length, shank * p.shank_length, foot * p.foot_size, hip_drop * p.torso_size)
+
+
 def initial_torso_height(nominal: Nominal, p: PhysicsParams, knee_angle_half) -> jax.Array:
     """Torso-centre height that puts the flat feet's soles on the floor.
 
@@ -197,9 +222,22 @@ def initial_torso_height(nominal: Nominal, p: PhysicsParams, knee_angle_half) ->
     level, so the hips stand (thigh + shank) cos(a) above the ankles, which stand one foot
     thickness above the floor.
     """
-    n = nominal
-    thigh = -n.body_pos[n.shank_bodies[0], 2] * p.thigh_length
-    shank = -n.body_pos[n.foot_bodies[0], 2] * p.shank_length
-    foot = -(n.geom_pos[n.foot_geoms[0], 2] - n.geom_size[n.foot_geoms[0], 2]) * p.foot_size
-    hip_below_torso = -n.body_pos[n.thigh_bodies[0], 2] * p.torso_size
-    return foot + (thigh + shank) * jnp.cos(knee_angle_half) + hip_below_torso
+    g = leg_geometry(nominal, p)
+    return g.foot + (g.thigh + g.shank) * jnp.cos(knee_angle_half) + g.hip_drop
+
+
+def scale_params(params: PhysicsParams, scale: Dict[str, float]) -> PhysicsParams:
+    """The drawn factors times `scale` ({kind: factor}, kinds in SCALABLE_KINDS): conditions not
+    seen in training (evaluate.py's physics.<kind>=<factor>)."""
+    for kind, factor in scale.items():
+        if kind not in SCALABLE_KINDS:
+            raise ValueError(f"cannot scale physics parameter {kind!r}; choose from {', '.join(SCALABLE_KINDS)}")
+        if not (isinstance(factor, (int, float)) and np.isfinite(factor) and factor > 0):
+            raise ValueError(f"physics scale {kind}={factor!r} must be a number > 0")
+    return params.replace(**{k: getattr(params, k) * jnp.float32(v) for k, v in scale.items()})
+
+
+def write_model_fields(mj_model: mujoco.MjModel, fields: Dict[str, jax.Array]) -> None:
+    """Copy `model_fields` output into a C-engine MjModel in place (the Gymnasium env, video)."""
+    for name, value in fields.items():
+        getattr(mj_model, name)[...] = np.asarray(value)

@@ -18,12 +18,11 @@ under `reward/<term>` whatever its scale, so a term switched off (scale 0) stays
 
 from __future__ import annotations
 
-from typing import Callable, Dict, NamedTuple
+from typing import Any, Callable, Dict, NamedTuple
 
 import jax.numpy as jnp
 
-from bipedjax.config import REWARD_NAMES, ConfigError, RewardConfig
-from bipedjax.task import euler_zyx
+from bipedjax.robot import euler_zyx
 
 
 class RewardInputs(NamedTuple):
@@ -111,46 +110,58 @@ TERMS: Dict[str, Callable[[RewardInputs], jnp.ndarray]] = {
               vertical_accel_abs)
 }
 TERM_NAMES = tuple(TERMS)
+MIRROR_ODD_TERMS = ("lateral_velocity",)
+"""Terms that change sign under the robot's left-right mirror image (y -> -y); every other term
+is unchanged by it. A reward that weighs one of them is not mirror-symmetric."""
 
 
-def reward_scales(cfg: RewardConfig) -> Dict[str, float]:
-    """The chosen reward's table, term -> signed scale, with cfg.extra_scales applied."""
-    if cfg.name == "r1":
-        table = {
-            "forward_velocity": cfg.r1_forward_velocity,
-            "lateral_position_sq": -cfg.r1_lateral_position,
-            "height_sq": -cfg.r1_height,
-            "alive": cfg.r1_alive,
-            "prev_action_effort": -cfg.r1_prev_action,
-        }
-    elif cfg.name == "r2":
-        table = {
-            "forward_velocity": cfg.k1,
-            "lateral_velocity": -cfg.k2,
-            "vertical_velocity": -cfg.k3,
-            "forward_position_sq": -cfg.k4,
-            "lateral_position_sq": -cfg.k5,
-            "height_sq": -cfg.k6,
-            "alive": cfg.k7,
-            "prev_action_effort": -cfg.k8,
-            "height_error": -cfg.k9,
-        }
-    elif cfg.name == "r3":
-        table = {
-            "forward_velocity": cfg.b1,
-            "lateral_velocity_sq": -cfg.b2,
-            "vertical_velocity_sq": -cfg.b3,
-            "pitch_sq": -cfg.b4 * cfg.b5,
-            "roll_sq": -cfg.b4 * cfg.b6,
-            "yaw_sq": -cfg.b4 * cfg.b7,
-            "vertical_accel_abs": -cfg.b8,
-            "torque_effort": -cfg.b9,
-        }
-    else:
-        raise ConfigError(f"reward.name: unknown reward {cfg.name!r}; choose one of {', '.join(REWARD_NAMES)}")
+def _r1(c) -> Dict[str, float]:
+    return {
+        "forward_velocity": c.r1_forward_velocity,
+        "lateral_position_sq": -c.r1_lateral_position,
+        "height_sq": -c.r1_height,
+        "alive": c.r1_alive,
+        "prev_action_effort": -c.r1_prev_action,
+    }
+
+
+def _r2(c) -> Dict[str, float]:
+    return {
+        "forward_velocity": c.k1,
+        "lateral_velocity": -c.k2,
+        "vertical_velocity": -c.k3,
+        "forward_position_sq": -c.k4,
+        "lateral_position_sq": -c.k5,
+        "height_sq": -c.k6,
+        "alive": c.k7,
+        "prev_action_effort": -c.k8,
+        "height_error": -c.k9,
+    }
+
+
+def _r3(c) -> Dict[str, float]:
+    return {
+        "forward_velocity": c.b1,
+        "lateral_velocity_sq": -c.b2,
+        "vertical_velocity_sq": -c.b3,
+        "pitch_sq": -c.b4 * c.b5,
+        "roll_sq": -c.b4 * c.b6,
+        "yaw_sq": -c.b4 * c.b7,
+        "vertical_accel_abs": -c.b8,
+        "torque_effort": -c.b9,
+    }
+
+
+REWARD_TABLES: Dict[str, Callable[[Any], Dict[str, float]]] = {"r1": _r1, "r2": _r2, "r3": _r3}
+"""The rewards by name: each maps a `RewardConfig`'s coefficients to its signed scale table.
+`bipedjax.config` takes the reward names from here."""
+
+
+def reward_scales(cfg) -> Dict[str, float]:
+    """The chosen reward's table, term -> signed scale, with cfg.extra_scales applied (a
+    `RewardConfig`, validated: its name and extra terms are known)."""
+    table = REWARD_TABLES[cfg.name](cfg)
     for term, scale in cfg.extra_scales.items():
-        if term not in TERMS:
-            raise ConfigError(f"reward.extra_scales: unknown reward term {term!r}; known terms: {', '.join(TERM_NAMES)}")
         table[term] = float(scale)
     return {term: float(scale) for term, scale in table.items()}
 

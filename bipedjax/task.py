@@ -1,8 +1,10 @@
-"""The task, written once as pure functions of the physics arrays.
+"""The task, composed once for both engines: episode draws, the reset pose, and what one control
+step means (observations, reward, termination) as pure functions of the physics arrays.
 
-Observations, termination and the blow-up check take plain (qpos, qvel, ...) arrays, so the MJX
-env (`bipedjax.env`) and the MuJoCo C-engine Gymnasium env (`bipedjax.gym`) share one definition
-of the task. They use `jax.numpy` and run under jit in both.
+`Task(config)` reads the robot (`bipedjax.robot`), the parameter noise (`bipedjax.randomize`)
+and the reward table (`bipedjax.rewards`); the MJX env (`bipedjax.env`) and the MuJoCo C
+Gymnasium env (`bipedjax.gym`) each own only their physics and call the same `draw_episode`
+and `step`. They use `jax.numpy` and run under jit in both.
 
 Observation (29 values, the MathWorks example's set, in this order):
   0      y        torso lateral position (m)
@@ -17,15 +19,18 @@ Observation (29 values, the MathWorks example's set, in this order):
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Dict, NamedTuple
 
+import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 
-OBS_SIZE = 29
-ACTION_SIZE = 6
-JOINT_NAMES = ("right_ankle", "right_knee", "right_hip", "left_ankle", "left_knee", "left_hip")
-"""Joint order of actions and of the joint parts of the observation."""
+from bipedjax import rewards
+from bipedjax.config import Config
+from bipedjax.randomize import (PhysicsParams, initial_torso_height, leg_geometry, model_fields, nominal_from_model,
+                                sample_params, write_model_fields)
+from bipedjax.robot import ACTION_SIZE, JOINT_NAMES, Layout, euler_zyx, load_model, make_layout
 
 OBS_NAMES = (
     ("y", "zhat", "vx", "vy", "vz", "yaw", "pitch", "roll", "yaw_rate", "pitch_rate", "roll_rate")
@@ -33,36 +38,32 @@ OBS_NAMES = (
     + tuple(f"{j}_velocity" for j in JOINT_NAMES)
     + tuple(f"prev_action_{j}" for j in JOINT_NAMES)
 )
+OBS_SIZE = len(OBS_NAMES)
+
+_MIRROR_NEGATED = ("y", "vy", "yaw", "roll", "yaw_rate", "roll_rate")
+"""What the left-right mirror (y -> -y) flips: lateral position and velocity, and the angles
+and rates about the x and z axes (angular velocity is a pseudovector: under the reflection its
+x and z parts change sign, its y part does not). The hinges all turn about y."""
 
 
-class Layout(NamedTuple):
-    """Where the actuated joints sit in qpos / qvel, in action order (static, from the model)."""
-
-    joint_qpos: np.ndarray  # (6,) int
-    joint_qvel: np.ndarray  # (6,) int
+def _mirror_names(name: str) -> str:
+    return name.replace("right", "\0").replace("left", "right").replace("\0", "left")
 
 
-def make_layout(mj_model) -> Layout:
-    """Index arrays of the 6 actuated hinges, ordered as the actuators (= actions)."""
-    import mujoco
-
-    joint_ids = [mj_model.actuator_trnid[i, 0] for i in range(mj_model.nu)]
-    names = tuple(mujoco.mj_id2name(mj_model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in joint_ids)
-    if names != JOINT_NAMES:
-        raise ValueError(f"model actuators drive joints {names}, expected {JOINT_NAMES}")
-    return Layout(
-        joint_qpos=np.asarray([mj_model.jnt_qposadr[j] for j in joint_ids]),
-        joint_qvel=np.asarray([mj_model.jnt_dofadr[j] for j in joint_ids]),
-    )
+_OBS_MIRROR_INDEX = np.asarray([OBS_NAMES.index(_mirror_names(n)) for n in OBS_NAMES])
+_OBS_MIRROR_SIGN = np.asarray([-1.0 if n in _MIRROR_NEGATED else 1.0 for n in OBS_NAMES], np.float32)
+_ACTION_MIRROR_INDEX = np.asarray([JOINT_NAMES.index(_mirror_names(n)) for n in JOINT_NAMES])
 
 
-def euler_zyx(quat: jnp.ndarray) -> jnp.ndarray:
-    """(yaw, pitch, roll) of a unit quaternion (w, x, y, z), Z-Y-X convention."""
-    w, x, y, z = quat[0], quat[1], quat[2], quat[3]
-    yaw = jnp.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    pitch = jnp.arcsin(jnp.clip(2 * (w * y - z * x), -1.0, 1.0))
-    roll = jnp.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    return jnp.stack([yaw, pitch, roll])
+def mirror_obs(obs: jnp.ndarray) -> jnp.ndarray:
+    """The observation of the robot's left-right mirror image, (..., 29): the robot and its model
+    are mirror-symmetric, so mirrored states and actions make mirrored trajectories."""
+    return obs[..., _OBS_MIRROR_INDEX] * _OBS_MIRROR_SIGN
+
+
+def mirror_action(action: jnp.ndarray) -> jnp.ndarray:
+    """The action of the mirror image, (..., 6): the legs swap."""
+    return action[..., _ACTION_MIRROR_INDEX]
 
 
 def observe(qpos, qvel, prev_action, z0, layout: Layout) -> jnp.ndarray:
@@ -97,3 +98,138 @@ def is_blown_up(qpos, qvel, max_qvel: float) -> jnp.ndarray:
     """True when the physics went non-finite or a velocity left the bound (bool scalar)."""
     finite = jnp.all(jnp.isfinite(qpos)) & jnp.all(jnp.isfinite(qvel))
     return ~finite | (jnp.max(jnp.abs(jnp.where(jnp.isfinite(qvel), qvel, 0.0))) > max_qvel)
+
+
+class Episode(NamedTuple):
+    """What a new episode draws from its key."""
+
+    params: PhysicsParams  # the env's physics factors
+    qpos: jax.Array  # (nq,) the reset pose
+    qvel: jax.Array  # (nv,) the reset velocity (zero but for MathWorks' moving starts)
+    z0: jax.Array  # () its torso height
+    obs: jax.Array  # (29,) the first observation
+    key: jax.Array  # the key the episode carries on with
+
+
+class TaskStep(NamedTuple):
+    """The task's view of one control step, after the physics ran."""
+
+    obs: jax.Array  # (29,)
+    reward: jax.Array  # () float32
+    terms: Dict[str, jax.Array]  # every reward term, unscaled
+    terminated: jax.Array  # () bool: fall, stray, tip or blow-up
+    blown_up: jax.Array  # () bool
+
+
+class Task:
+    """The task of a config (static: the model, its layout and nominal values, the reward table)."""
+
+    def __init__(self, config: Config):
+        self.config = config
+        self.mj_model = load_model(config.env)
+        self.layout = make_layout(self.mj_model)
+        self.nominal = nominal_from_model(self.mj_model)
+        self.reward_scales = rewards.reward_scales(config.reward)
+        self.hip_angle = initial_hip_angle(self.nominal, config.env.init_hip_height)
+
+    def draw_episode(self, rng: jax.Array) -> Episode:
+        """A new episode's draws for a key; one key gives one episode in both engines."""
+        key_params, key_pose, key_next = jax.random.split(rng, 3)
+        params = sample_params(key_params, self.config.randomize)
+        qpos, qvel, z0 = self.initial_state(params, key_pose)
+        obs = observe(qpos, qvel, jnp.zeros(ACTION_SIZE, jnp.float32), z0, self.layout)
+        return Episode(params, qpos, qvel, z0, obs, key_next)
+
+    def initial_state(self, params: PhysicsParams, key: jax.Array):
+        """The reset state: upright torso, feet flat on the floor, the nominal stance (knees bent,
+        ankles under the hips) or, with probability `env.reset_randomize`, MathWorks' randomized
+        one (see `EnvConfig.reset_randomize`). Returns (qpos, qvel, z0)."""
+        cfg = self.config.env
+        a = self.hip_angle
+        z0 = initial_torso_height(self.nominal, params, a).astype(jnp.float32)
+        qpos = jnp.asarray(self.mj_model.qpos0, jnp.float32).at[2].set(z0)
+        qvel = jnp.zeros(self.mj_model.nv, jnp.float32)
+        if cfg.reset_randomize > 0:
+            key, key_stance = jax.random.split(key)
+            right, left, velocity = self._random_stance(params, key_stance)
+            qpos = qpos.at[7:13].set(jnp.concatenate([right, left]))
+            qvel = qvel.at[0:2].set(velocity)
+        else:
+            joints = jnp.asarray([a, -2 * a, a], jnp.float32)  # hip, knee, ankle per leg (model order)
+            qpos = qpos.at[7:13].set(jnp.concatenate([joints, joints]))
+        noise = cfg.init_joint_noise
+        if noise > 0:
+            qpos = qpos.at[7:13].add(jax.random.uniform(key, (6,), jnp.float32, -noise, noise))
+        return qpos, qvel, z0
+
+    def _random_stance(self, params: PhysicsParams, key: jax.Array):
+        """walkerResetFcn's draw: (right leg angles, left leg angles, torso (vx, vy))."""
+        cfg = self.config.env
+        k_random, k_offset, k_moving, k_speed = jax.random.split(key, 4)
+        g = leg_geometry(self.nominal, params)
+        legs = g.thigh + g.shank
+        height = legs * jnp.cos(self.hip_angle)  # hips above the ankles, as in the nominal stance
+        randomized = jax.random.uniform(k_random) < cfg.reset_randomize
+        nominal_legs = sum(leg_geometry(self.nominal)[:2])
+        offset = jax.random.uniform(k_offset, (), jnp.float32, -1.0, 1.0) * cfg.reset_foot_offset * legs / nominal_legs
+        offset = jnp.where(randomized, offset, 0.0)  # the left ankle's lead over the hips, m
+        moving = randomized & (jax.random.uniform(k_moving) < cfg.reset_velocity_prob)
+        half_widths = jnp.asarray([cfg.reset_forward_speed, cfg.reset_lateral_speed], jnp.float32)
+        velocity = jnp.where(moving, jax.random.uniform(k_speed, (2,), jnp.float32, -1.0, 1.0) * half_widths, 0.0)
+        return (leg_angles(-offset, height, g.thigh, g.shank), leg_angles(offset, height, g.thigh, g.shank),
+                velocity)
+
+    def step(self, qpos, qvel, prev_qvel, action, prev_action, z0, prev_obs, engine_blown_up=False) -> TaskStep:
+        """Observation, reward and termination after one control step.
+
+        A blown-up step (non-finite or exceeding max_qvel, or flagged by the engine) reports
+        nothing from the bad physics: reward and terms 0, the last good observation `prev_obs`,
+        and terminates.
+        """
+        cfg = self.config.env
+        qpos, qvel = qpos.astype(jnp.float32), qvel.astype(jnp.float32)
+        blown_up = is_blown_up(qpos, qvel, cfg.max_qvel) | engine_blown_up
+        inputs = rewards.RewardInputs(
+            qpos=qpos, qvel=qvel, prev_qvel=prev_qvel.astype(jnp.float32), action=action,
+            prev_action=prev_action, z0=z0, control_dt=cfg.control_dt, episode_seconds=cfg.episode_seconds)
+        terms = rewards.compute_terms(inputs)
+        reward = rewards.total_reward(terms, self.reward_scales)
+        obs = observe(qpos, qvel, action, z0, self.layout)
+        reward = jnp.where(blown_up, 0.0, reward).astype(jnp.float32)
+        terms = {k: jnp.where(blown_up, 0.0, v) for k, v in terms.items()}
+        obs = jnp.where(blown_up, prev_obs, obs)
+        terminated = is_terminated(qpos, cfg) | blown_up
+        return TaskStep(obs, reward, terms, terminated, blown_up)
+
+    def physics_fields(self, params: PhysicsParams) -> Dict[str, jax.Array]:
+        """The model fields, by MjModel name, that carry an episode's physics parameters."""
+        return model_fields(self.nominal, params)
+
+    def write_physics(self, mj_model: mujoco.MjModel, params: PhysicsParams, fields_fn=None) -> None:
+        """Give a C-engine MjModel an episode's physics parameters, as the MJX env's model has them
+        (`fields_fn`: a jitted `physics_fields`, where it is called often)."""
+        write_model_fields(mj_model, (fields_fn or self.physics_fields)(params))
+
+
+def leg_angles(ahead, height, thigh, shank) -> jax.Array:
+    """(hip, knee, ankle) that put a leg's ankle `ahead` in front of and `height` below its hip
+    with the torso upright and the foot level (inverse kinematics of the sagittal two-link leg).
+
+    With phi the hip-to-ankle line's angle from vertical and alpha, gamma the angles that line
+    makes with the thigh and the shank (law of cosines): hip = phi + alpha, knee = -(alpha +
+    gamma), ankle = gamma - phi. Straight below (ahead = 0, equal links): a, -2a, a.
+    """
+    reach = jnp.sqrt(ahead**2 + height**2)
+    phi = jnp.arctan2(ahead, height)
+    alpha = jnp.arccos(jnp.clip((thigh**2 + reach**2 - shank**2) / (2 * thigh * reach), -1.0, 1.0))
+    gamma = jnp.arccos(jnp.clip((shank**2 + reach**2 - thigh**2) / (2 * shank * reach), -1.0, 1.0))
+    return jnp.stack([phi + alpha, -(alpha + gamma), gamma - phi]).astype(jnp.float32)
+
+
+def initial_hip_angle(nominal, hip_height: float) -> float:
+    """Hip flexion a (knee -2a, ankle a) that puts the nominal hips `hip_height` above the floor."""
+    g = leg_geometry(nominal)
+    cos_a = (hip_height - g.foot) / (g.thigh + g.shank)
+    if not 0.0 < cos_a <= 1.0:
+        raise ValueError(f"env.init_hip_height {hip_height} m is out of reach of legs {g.thigh + g.shank:.3f} m long")
+    return float(np.arccos(cos_a))

@@ -35,8 +35,8 @@ def test_run_quick_writes_every_part_to_json_table_and_plots(tmp_path):
     """`run.py --quick` as a user runs it: every part, small, in a child process. Its peers part
     is also the check that brax's own SAC trainer trains on `BipedEnv` (brax's Env interface)
     and that its policy runs in the C-engine evaluator."""
+    import common
     import peers
-    import run
 
     from bipedjax.config import Config
 
@@ -56,11 +56,11 @@ def test_run_quick_writes_every_part_to_json_table_and_plots(tmp_path):
     for pkg in ("jax", "mujoco", "mujoco-mjx"):
         assert result["versions"][pkg]
     s = result["settings"]
-    assert s["substeps"] == 5 and s["solver_iterations"] >= 1 and s["steps_per_call"] == run.QUICK_STEPS_PER_CALL
+    assert s["substeps"] == 5 and s["solver_iterations"] >= 1 and s["steps_per_call"] == common.QUICK_STEPS_PER_CALL
 
     # physics: every line, and the ratios are ratios of the row's own figures
     (row,) = result["physics"]
-    assert row["num_envs"] == run.QUICK_NUM_ENVS[0]
+    assert row["num_envs"] == common.QUICK_NUM_ENVS[0]
     for field in PHYSICS_ROW_FIELDS:
         assert field in row, field
         assert _positive(row[field]), (field, row[field])

@@ -10,18 +10,10 @@ import pytest
 
 from bipedjax.config import AgentConfig
 from bipedjax.ddpg import DDPG
-from bipedjax.replay import Transition
+from learner_batches import ACT, N, OBS, random_batch as _batch
 
-OBS, ACT, N = 29, 6, 32
+KEY = jax.random.PRNGKey(99)  # the update's key (DDPG draws nothing with it)
 CFG = AgentConfig(actor_hidden=(32, 32), critic_hidden=(32, 32), batch_size=N)
-
-
-def _batch(key, done=None):
-    k = jax.random.split(key, 5)
-    return Transition(
-        obs=jax.random.normal(k[0], (N, OBS)), action=jax.random.uniform(k[1], (N, ACT), minval=-1, maxval=1),
-        reward=jax.random.normal(k[2], (N,)), next_obs=jax.random.normal(k[3], (N, OBS)),
-        done=(jax.random.uniform(k[4], (N,)) < 0.3).astype(jnp.float32) if done is None else done)
 
 
 @pytest.fixture(scope="module")
@@ -40,12 +32,12 @@ def test_critic_loss_decreases_on_a_fixed_batch(learner):
     batch = _batch(jax.random.PRNGKey(1))
 
     def body(state, _):
-        return learner.update(state, batch)
+        return learner.update(state, batch, KEY)
 
     _, metrics = jax.jit(lambda s: jax.lax.scan(body, s, None, length=200))(state)
-    losses = np.asarray(metrics["critic_loss"])
+    losses = np.asarray(metrics["losses/critic"])
     assert losses[-1] < 0.2 * losses[0]
-    assert np.all(np.isfinite(np.asarray(metrics["actor_loss"])))
+    assert np.all(np.isfinite(np.asarray(metrics["losses/actor"])))
 
 
 def test_actor_gradient_ascends_q(learner, update):
@@ -59,7 +51,7 @@ def test_actor_gradient_ascends_q(learner, update):
     stepped = jax.tree.map(lambda p, g: p - 1e-2 * g, state.actor_params, grads)
     assert float(mean_q(stepped)) > float(mean_q(state.actor_params))
     # and the real update (Adam) does too, judged against the updated critic it used
-    new, _ = update(state, batch)
+    new, _ = update(state, batch, KEY)
     q_after = jnp.mean(learner.q_value(new.critic_params, batch.obs, learner.policy(new.actor_params, batch.obs)))
     q_before = jnp.mean(learner.q_value(new.critic_params, batch.obs, learner.policy(state.actor_params, batch.obs)))
     assert float(q_after) > float(q_before)
@@ -70,7 +62,7 @@ def test_soft_target_update(learner, update):
     # make the targets differ from the online nets first
     state = state.replace(target_critic_params=jax.tree.map(lambda x: x + 1.0, state.target_critic_params),
                           target_actor_params=jax.tree.map(lambda x: x - 1.0, state.target_actor_params))
-    new, _ = update(state, _batch(jax.random.PRNGKey(5)))
+    new, _ = update(state, _batch(jax.random.PRNGKey(5)), KEY)
     tau = CFG.tau
     for online, old_t, new_t in ((new.critic_params, state.target_critic_params, new.target_critic_params),
                                  (new.actor_params, state.target_actor_params, new.target_actor_params)):
@@ -98,7 +90,7 @@ def test_l2_is_an_explicit_loss_term(learner):
     loss, aux = learner.critic_loss(state.critic_params, target, batch)
     kernels = sum(float(jnp.sum(x**2)) for path, x in jax.tree_util.tree_flatten_with_path(state.critic_params)[0]
                   if path[-1].key == "kernel")
-    np.testing.assert_allclose(float(loss) - float(aux["critic_loss"]), 0.5 * CFG.critic_l2 * kernels, rtol=1e-4)
+    np.testing.assert_allclose(float(loss) - float(aux["losses/critic"]), 0.5 * CFG.critic_l2 * kernels, rtol=1e-4)
 
 
 def test_gradient_clipping_uses_the_global_norm():

@@ -29,7 +29,7 @@ def test_reset_observation_layout(batch):
     short_env, state = batch
     obs = np.asarray(state.obs)
     assert obs.shape == (N, task.OBS_SIZE) and len(task.OBS_NAMES) == task.OBS_SIZE
-    a = short_env.env._hip_angle
+    a = short_env.env.task.hip_angle
     np.testing.assert_allclose(obs[:, :11], 0.0, atol=1e-6)  # centred, at z0, still, level
     np.testing.assert_allclose(obs[:, 11:17], np.tile([a, -2 * a, a], (N, 2)), atol=1e-6)  # ankle, knee, hip
     np.testing.assert_allclose(obs[:, 17:], 0.0)  # joint velocities and previous action
@@ -43,7 +43,7 @@ def test_step_is_deterministic_and_reports_every_term(batch):
     a, b = short_env.step(state, action), short_env.step(state, action)
     jax.tree.map(np.testing.assert_array_equal, a, b)
     assert np.all(np.asarray(a.obs[:, 23:]) == np.asarray(action))  # previous action is observed
-    scales = short_env.env.reward_scales
+    scales = short_env.env.task.reward_scales
     terms = {k.removeprefix("reward/"): v for k, v in a.metrics.items() if k.startswith("reward/")}
     np.testing.assert_allclose(a.reward, rewards.total_reward(terms, scales), rtol=1e-5, atol=1e-6)
 

@@ -31,7 +31,7 @@ def nominal_env():
 def test_mjx_follows_mujoco_c(nominal_env, noise):
     env, step = nominal_env
     state = env.reset(jax.random.PRNGKey(0))
-    model = env.mj_model
+    model = env.task.mj_model
     data = mujoco.MjData(model)
     data.qpos[:] = np.asarray(state.pipeline_state.qpos)
     q_target = data.qpos[7:].copy()

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from bipedjax import task
+from bipedjax import robot, task
 from bipedjax.gym import ENV_ID, BipedGymEnv
 from bipedjax.randomize import model_fields
 
@@ -33,7 +33,7 @@ def c_env(short_env):
 def test_registered_and_passes_the_gymnasium_checker(short_env):
     env = gymnasium.make(ENV_ID, config=short_env.env.config)
     assert env.spec.id == "bipedjax/Biped-v0"
-    assert env.observation_space.shape == (task.OBS_SIZE,) and env.action_space.shape == (task.ACTION_SIZE,)
+    assert env.observation_space.shape == (task.OBS_SIZE,) and env.action_space.shape == (robot.ACTION_SIZE,)
     check_env(env.unwrapped, skip_render_check=True)
     env.close()
 
@@ -41,7 +41,7 @@ def test_registered_and_passes_the_gymnasium_checker(short_env):
 def test_same_key_same_physics_and_first_observation(short_env, c_env):
     keys = jax.random.split(jax.random.PRNGKey(7), N)
     mjx_state = short_env.reset(keys)
-    nominal = short_env.env.nominal
+    nominal = short_env.env.task.nominal
     for i in range(N):
         obs, info = c_env.reset(options={"key": keys[i]})
         np.testing.assert_allclose(obs, np.asarray(mjx_state.obs[i]), atol=1e-6)

@@ -4,20 +4,20 @@ import mujoco
 import numpy as np
 import pytest
 
-from bipedjax import BipedEnv, task
+from bipedjax import BipedEnv
 from bipedjax.config import Config
-from bipedjax.env import load_model
+from bipedjax.robot import JOINT_NAMES, load_model
 
 
 @pytest.fixture(scope="module")
 def model():
-    return load_model(Config())
+    return load_model(Config().env)
 
 
 def test_structure(model):
     assert (model.nq, model.nv, model.nu) == (13, 12, 6)
     names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(model.nu)]
-    assert tuple(names) == task.JOINT_NAMES
+    assert tuple(names) == JOINT_NAMES
     np.testing.assert_allclose(model.actuator_gear[:, 0], 3.0)  # +-1 -> +-3 N m
     np.testing.assert_allclose(model.actuator_ctrlrange, [[-1, 1]] * 6)
     # Masses of the example: torso 5x8x8 cm at 500 kg/m^3, feet 5x4x1 cm at 1000 kg/m^3.

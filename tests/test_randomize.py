@@ -57,7 +57,7 @@ def test_parameters_change_at_every_reset(short_env):
 
 def test_model_fields_scale_the_physics():
     env = BipedEnv()
-    n = env.nominal
+    n = env.task.nominal
     p = PhysicsParams.nominal().replace(friction=jnp.float32(0.5), contact_stiffness=jnp.float32(1.2),
                                         contact_damping=jnp.float32(0.8), thigh_length=jnp.float32(1.2),
                                         foot_size=jnp.float32(1.1), mass=jnp.float32(1.3))
@@ -72,8 +72,8 @@ def test_model_fields_scale_the_physics():
     model = mujoco.MjModel.from_xml_path(env.config.env.model_path)
     for name, value in f.items():
         getattr(model, name)[:] = value
-    qpos, z0 = env.initial_qpos(p, jax.random.PRNGKey(0))
-    assert float(z0) == pytest.approx(float(initial_torso_height(n, p, env._hip_angle)))
+    qpos, _, z0 = env.task.initial_state(p, jax.random.PRNGKey(0))
+    assert float(z0) == pytest.approx(float(initial_torso_height(n, p, env.task.hip_angle)))
     data = mujoco.MjData(model)
     data.qpos[:] = np.asarray(qpos)
     mujoco.mj_kinematics(model, data)
@@ -92,7 +92,7 @@ def test_lower_friction_slips_more(short_env):
     state = state.replace(info={**state.info, "params": params},
                           pipeline_state=state.pipeline_state.replace(qvel=qvel))
     action = jnp.zeros((4, 6))
-    feet = short_env.env.nominal.foot_geoms
+    feet = short_env.env.task.nominal.foot_geoms
     for _ in range(4):
         state = short_env.step(state, action)
     slip = np.abs(np.asarray(state.pipeline_state.geom_xpos[:, feet, 0])).mean(axis=1)  # feet start at x = 0

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from bipedjax import trainer
-from bipedjax.config import replace_path
+from bipedjax.program import seed_keys
+from bipedjax.config import replace_path, run_dirs
 from bipedjax.rewards import TERM_NAMES
 from trainer_tiny import CHUNK, CHUNK_STEPS, NUM_ENVS, tiny_config
 
@@ -28,7 +29,7 @@ def test_run_writes_logs_per_seed(first_run):
     root = config.train.ckpt_dir
     assert result.steps == 3 * CHUNK_STEPS
     for k in range(2):
-        run_dir = trainer.run_dirs(config)[k]
+        run_dir = run_dirs(config.train.ckpt_dir, 2)[k]
         assert str(run_dir).endswith(f"seed_{k}")
         assert any((run_dir / "tb").iterdir())
         lines = _read(run_dir / "metrics.jsonl")
@@ -44,10 +45,10 @@ def test_run_writes_logs_per_seed(first_run):
             np.testing.assert_allclose(r["average_reward"], np.mean(rewards[max(0, i - 249): i + 1]), rtol=1e-6)
             assert r["length"] <= 10 and (r["terminated"] or r["length"] == 10)
         last = logs[-1]
-        for key in ("average_reward", "losses/critic", "losses/actor", "q_mean", "target_mean",
-                    "noise_sigma", "env/nonfinite_resets", "sps/agent", "sps/physics", "sps/updates", "sys/rss_mb"):
+        for key in ("episodes/average_reward", "losses/critic", "losses/actor", "q/mean", "q/target",
+                    "noise/sigma", "env/nonfinite_resets", "sps/agent", "sps/physics", "sps/updates", "sys/rss_mb"):
             assert key in last and last[key] is not None, key
-        for key in ("episode_reward", "q0", "episode_length"):  # null in an interval where no episode ended
+        for key in ("episodes/reward", "episodes/q0", "episodes/length"):  # null in an interval where no episode ended
             assert key in last and any(r[key] is not None for r in logs), key
         assert all(f"reward/{t}" in last for t in TERM_NAMES)
         assert last["sps/physics"] == pytest.approx(5 * last["sps/agent"])
@@ -58,7 +59,7 @@ def test_no_recompiles_after_the_first_chunk(first_run):
     config, result = first_run
     fns = result.fns
     assert fns.chunk._cache_size() == 1
-    state = fns.init(trainer.seed_keys(config))
+    state = fns.init(seed_keys(config))
     for _ in range(2):  # fresh carries and returned carries alike
         state, _ = fns.chunk(state)
     assert fns.chunk._cache_size() == 1
@@ -80,7 +81,7 @@ def test_same_seed_same_parameters(first_run, tmp_path):
 def test_transitions_store_final_obs_and_termination_only(first_run):
     config, result = first_run
     fns = result.fns
-    state = fns.init(trainer.seed_keys(config))
+    state = fns.init(seed_keys(config))
     state, m1 = fns.chunk(state)
     state, m2 = fns.chunk(state)  # 10 iterations: every env's first episode ends at iteration 9 at the latest
     finished = np.concatenate([m1.finished, m2.finished])[:, 0]  # (10, num_envs), seed 0
@@ -108,6 +109,35 @@ def test_transitions_store_final_obs_and_termination_only(first_run):
 def test_warmup_then_learning(first_run):
     _, result = first_run
     records = result.records[0]
-    assert records[0]["learning"] and records[-1]["sps/updates"] > 0
+    assert records[0]["train/learning"] and records[-1]["sps/updates"] > 0
     # warm-up = 8 transitions: the first 4 iterations act randomly without updates
     assert int(result.state.agent.updates[0]) > 0
+
+
+def test_evaluation_inside_training_keeps_the_best_checkpoint(tmp_path):
+    from bipedjax import load_policy
+
+    config = tiny_config(tmp_path, chunks=3, eval_interval=CHUNK_STEPS, eval_episodes=3, num_seeds=1,
+                         max_to_keep=1)
+    result = trainer.run(config, verbose=False)
+    evals = [r for r in _read(tmp_path / "metrics.jsonl") if r["kind"] == "eval"]
+    assert [r["step"] for r in evals] == [CHUNK_STEPS, 2 * CHUNK_STEPS, 3 * CHUNK_STEPS]
+    for r in evals:
+        assert set(r) >= {"eval/return", "eval/falls", "eval/length", "eval/forward_speed", "eval/lateral_drift",
+                          "eval/walk_fraction", "eval/score", "eval/best", "wall_seconds"}
+        assert 0 <= r["eval/falls"] <= 3 and 0.0 <= r["eval/walk_fraction"] <= 1.0
+    scores = [r["eval/score"] for r in evals]
+    best = int(np.argmax(scores))  # the first of equal scores
+    assert [r["eval/best"] for r in evals] == [i == 0 or s > max(scores[:i]) for i, s in enumerate(scores)]
+    assert [r["wall_seconds"] for r in evals] == sorted(r["wall_seconds"] for r in evals)
+    policy, _ = load_policy(tmp_path)  # the best by default
+    assert (policy.which, policy.step) == ("best", evals[best]["step"])
+    latest, _ = load_policy(tmp_path, step="latest")
+    assert (latest.which, latest.step) == ("latest", 3 * CHUNK_STEPS)
+    assert result.steps == 3 * CHUNK_STEPS
+    # the evaluation's episodes are deterministic: the final actor scores the same again
+    from bipedjax.evaluation import Evaluator
+
+    actor = trainer.seed_slice(result.state.agent.actor_params, 0)
+    again = Evaluator(config, result.fns.learner)(actor)
+    assert again == {k: v for k, v in evals[-1].items() if k.startswith("eval/") and k != "eval/best"}

@@ -1,6 +1,6 @@
 """The tiny training config shared by the trainer, checkpoint and CLI tests.
 
-Runs that differ only in `trainer.PROGRAM_FREE_FIELDS` (seed, budget, dirs, intervals) share one
+Runs that differ only in `config.HOST_FIELDS` (seed, budget, dirs, intervals) share one
 compiled program through `trainer.get_train`, so the whole suite compiles the chunk once.
 """
 

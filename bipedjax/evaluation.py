@@ -1,0 +1,70 @@
+"""Evaluation inside training: deterministic full-length episodes on fixed keys, scored, so that
+a run keeps its best policy and not only its last one.
+
+Every `train.eval_interval` agent steps the trainer runs the actor without exploration noise on
+`train.eval_episodes` episodes drawn from the keys of `train.eval_seed` (the same episodes every
+time; the run's env config, parameter noise and reset strategy included), batched on MJX in one
+compiled program (`bipedjax.rollout.MjxRollout`, compiled at the first evaluation), and sorts
+them with the paper's gait rule (`bipedjax.gait`, its default thresholds). Metrics:
+
+  eval/return          mean episode return
+  eval/falls           episodes that ended before Tf (fall, stray, tip or blow-up)
+  eval/length          mean episode length, s
+  eval/forward_speed   mean forward speed (distance / duration), m/s
+  eval/lateral_drift   mean |y_end - y_start|, m
+  eval/walk_fraction   share of the episodes classified res4 (two legs, straight, no fall)
+  eval/score           walk_fraction + 0.5 (1 - falls / episodes): what "best" maximizes; a
+                       walk counts twice as much as staying up
+
+evaluate.py draws its episodes from --seed 0 by default, other keys than these, so that a
+checkpoint chosen on these episodes is judged on fresh ones.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Dict
+
+import jax
+import numpy as np
+
+from bipedjax.analysis import episode_stats
+from bipedjax.config import Config, GaitConfig
+from bipedjax.env import BipedEnv
+from bipedjax.gait import classify_rollout
+from bipedjax.learner import Learner
+from bipedjax.rollout import MjxRollout, Rollout
+
+
+def score(walk_fraction: float, fall_fraction: float) -> float:
+    """The best checkpoint's criterion (see the module docstring)."""
+    return float(walk_fraction + 0.5 * (1.0 - fall_fraction))
+
+
+def rollout_metrics(r: Rollout, gait_cfg: GaitConfig) -> Dict[str, float]:
+    """The eval/* metrics of recorded deterministic episodes."""
+    s = episode_stats(r)
+    labels = [g["class"] for g in classify_rollout(r, gait_cfg)]
+    walk_fraction = float(np.mean([label == "res4" for label in labels]))
+    falls = int(s["fell"].sum())
+    return {
+        "eval/return": float(s["reward"].mean()),
+        "eval/falls": falls,
+        "eval/length": float(s["seconds"].mean()),
+        "eval/forward_speed": float(s["forward_speed"].mean()),
+        "eval/lateral_drift": float(s["lateral_drift"].mean()),
+        "eval/walk_fraction": walk_fraction,
+        "eval/score": score(walk_fraction, falls / r.num_episodes),
+    }
+
+
+class Evaluator:
+    """`evaluator(actor_params) -> eval/* metrics` for one seed's actor (see the module docstring)."""
+
+    def __init__(self, config: Config, learner: Learner):
+        t = config.train
+        self.rollout = MjxRollout(BipedEnv(config, auto_reset=False), learner.policy)
+        self.keys = jax.random.split(jax.random.PRNGKey(t.eval_seed), t.eval_episodes)
+        self.gait_cfg = GaitConfig()
+
+    def __call__(self, actor_params: Any) -> Dict[str, float]:
+        return rollout_metrics(self.rollout(actor_params, self.keys), self.gait_cfg)

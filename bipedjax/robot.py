@@ -1,0 +1,59 @@
+"""The robot itself: its MJCF model with the run's physics settings, its actuated joints, and the
+orientation of its torso. Pure facts of the model, below everything that defines the task.
+
+Everything above this module (rewards, parameter noise, the task, both engines) reads the robot
+through these functions, so the model file is parsed and interpreted in one place.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+JOINT_NAMES = ("right_ankle", "right_knee", "right_hip", "left_ankle", "left_knee", "left_hip")
+"""The actuated hinges in action order (the model declares its motors in this order)."""
+ACTION_SIZE = len(JOINT_NAMES)
+
+
+def load_model(env_cfg) -> mujoco.MjModel:
+    """The MuJoCo model of `env_cfg.model_path` (an `EnvConfig`) with its timestep and solver
+    settings."""
+    try:
+        mj_model = mujoco.MjModel.from_xml_path(env_cfg.model_path)
+    except ValueError as err:  # mujoco's parse errors name the file and line
+        raise ValueError(f"cannot load the biped model {env_cfg.model_path}: {err}") from err
+    mj_model.opt.timestep = env_cfg.physics_dt
+    mj_model.opt.iterations = env_cfg.solver_iterations
+    mj_model.opt.ls_iterations = env_cfg.solver_ls_iterations
+    return mj_model
+
+
+class Layout(NamedTuple):
+    """Where the actuated joints sit in qpos / qvel, in action order (static, from the model)."""
+
+    joint_qpos: np.ndarray  # (6,) int
+    joint_qvel: np.ndarray  # (6,) int
+
+
+def make_layout(mj_model: mujoco.MjModel) -> Layout:
+    """Index arrays of the 6 actuated hinges, ordered as the actuators (= actions)."""
+    joint_ids = [mj_model.actuator_trnid[i, 0] for i in range(mj_model.nu)]
+    names = tuple(mujoco.mj_id2name(mj_model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in joint_ids)
+    if names != JOINT_NAMES:
+        raise ValueError(f"model actuators drive joints {names}, expected {JOINT_NAMES}")
+    return Layout(
+        joint_qpos=np.asarray([mj_model.jnt_qposadr[j] for j in joint_ids]),
+        joint_qvel=np.asarray([mj_model.jnt_dofadr[j] for j in joint_ids]),
+    )
+
+
+def euler_zyx(quat: jnp.ndarray) -> jnp.ndarray:
+    """(yaw, pitch, roll) of a unit quaternion (w, x, y, z) along axis 0, Z-Y-X convention."""
+    w, x, y, z = quat[0], quat[1], quat[2], quat[3]
+    yaw = jnp.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    pitch = jnp.arcsin(jnp.clip(2 * (w * y - z * x), -1.0, 1.0))
+    roll = jnp.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    return jnp.stack([yaw, pitch, roll])

@@ -1,0 +1,172 @@
+"""TD3: clipped double-Q target, target smoothing, twin critics on one target, the delayed actor,
+the grouped `learn`, and a run end to end (train, checkpoint, resume, load, refuse another algo)."""
+
+import dataclasses
+import shutil
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from bipedjax import load_policy, trainer
+from bipedjax.config import AgentConfig, ConfigError, replace_path
+from bipedjax.ddpg import DDPG
+from bipedjax.learner import update_key
+from bipedjax.td3 import TD3, first_critic
+from learner_batches import ACT, N, OBS, random_batch as _batch
+from trainer_tiny import tiny_config
+
+CFG = AgentConfig(algo="td3", actor_hidden=(32, 32), critic_hidden=(32, 32), batch_size=N)
+
+
+def _leaves_equal(a, b):
+    return all(np.array_equal(x, y) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))
+
+
+@pytest.fixture(scope="module")
+def learner():
+    return TD3(CFG, OBS, ACT)
+
+
+@pytest.fixture(scope="module")
+def update(learner):
+    return jax.jit(learner.update)
+
+
+def test_twin_critics_are_stacked_and_differ(learner):
+    state = learner.init(jax.random.PRNGKey(0))
+    kernel = state.critic_params["params"]["obs_0"]["kernel"]
+    assert kernel.shape[0] == 2 and not np.array_equal(kernel[0], kernel[1])
+    assert jax.tree.leaves(state.critic_opt_state)[0].shape[:1] == (2,)  # one Adam state per critic
+
+
+def test_target_is_the_minimum_of_the_two_target_critics(learner):
+    state = learner.init(jax.random.PRNGKey(1))
+    batch = _batch(jax.random.PRNGKey(2))
+    key = jax.random.PRNGKey(3)
+    # critic 2's target sits 0.5 above critic 1's everywhere (its output bias), so min = critic 1
+    bias = state.target_critic_params["params"]["out"]["bias"]
+    shifted = jax.tree.map(lambda x: x, state.target_critic_params)
+    shifted["params"]["out"]["bias"] = bias.at[1].set(bias[0] + 0.5)
+    for k in ("obs_0", "obs_1", "action", "out"):
+        shifted["params"][k]["kernel"] = shifted["params"][k]["kernel"].at[1].set(shifted["params"][k]["kernel"][0])
+        if k != "out":
+            shifted["params"][k]["bias"] = shifted["params"][k]["bias"].at[1].set(shifted["params"][k]["bias"][0])
+    state = state.replace(target_critic_params=shifted)
+    action = learner.smoothed_target_action(state.target_actor_params, batch.next_obs, key)
+    q = learner.q_values(state.target_critic_params, batch.next_obs, action)
+    np.testing.assert_allclose(q[1] - q[0], 0.5, rtol=1e-5)
+    expected = batch.reward + CFG.discount * (1 - batch.done) * q[0]
+    np.testing.assert_allclose(learner.critic_target(state, batch, key), expected, rtol=1e-6)
+    # and the other way round: the minimum picks critic 2 where it is lower
+    swapped = state.replace(target_critic_params=jax.tree.map(lambda x: x[::-1], shifted))
+    np.testing.assert_allclose(learner.critic_target(swapped, batch, key), expected, rtol=1e-6)
+
+
+def test_smoothing_noise_is_clipped_and_actions_stay_in_range():
+    wide = TD3(dataclasses.replace(CFG, target_noise=10.0, target_noise_clip=0.3), OBS, ACT)
+    state = wide.init(jax.random.PRNGKey(4))
+    obs = jax.random.normal(jax.random.PRNGKey(5), (4096, OBS))
+    mu = np.asarray(wide.policy(state.target_actor_params, obs))  # near 0: small final layer
+    a = np.asarray(wide.smoothed_target_action(state.target_actor_params, obs, jax.random.PRNGKey(6)))
+    assert np.all(np.abs(a - mu) <= 0.3 + 1e-6) and np.abs(a - mu).max() > 0.29  # clipped at +-c, and reached
+    big = jax.tree.map(lambda x: 1e3 * x, state.target_actor_params)  # a saturating actor
+    mu_big = np.asarray(wide.policy(big, obs))
+    a = np.asarray(wide.smoothed_target_action(big, obs, jax.random.PRNGKey(7)))
+    assert a.min() >= -1.0 and a.max() <= 1.0 and np.all(np.abs(a - mu_big) <= 0.3 + 1e-6)
+    # where mu' = +-1, noise pushing outwards is clipped back to +-1 (about half the draws)
+    saturated = np.abs(mu_big) == 1.0
+    assert saturated.mean() > 0.5 and np.mean(np.abs(a[saturated]) == 1.0) == pytest.approx(0.5, abs=0.05)
+    # the default smoothing is sigma 0.2, clipped at 0.5
+    td3 = TD3(CFG, OBS, ACT)
+    noise = np.asarray(td3.smoothed_target_action(state.target_actor_params, obs, jax.random.PRNGKey(8))) - mu
+    assert np.std(noise) == pytest.approx(0.2, rel=0.1) and np.abs(noise).max() <= 0.5 + 1e-6
+
+
+def test_both_critics_regress_on_the_same_target(learner):
+    state = learner.init(jax.random.PRNGKey(9))
+    batch = _batch(jax.random.PRNGKey(10))
+    key = jax.random.PRNGKey(11)
+    new, metrics = learner.critic_update(state, batch, key)
+    y = learner.critic_target(state, batch, key)
+    ddpg = DDPG(CFG, OBS, ACT)  # DDPG's own critic step, on each critic with the one target y
+    for i in range(2):
+        params_i = jax.tree.map(lambda x: x[i], state.critic_params)
+        opt_i = jax.tree.map(lambda x: x[i], state.critic_opt_state)
+        expected, _, _ = ddpg.critic_step(params_i, opt_i, y, batch)
+        got = jax.tree.map(lambda x: x[i], new.critic_params)
+        jax.tree.map(lambda e, g: np.testing.assert_allclose(g, e, rtol=1e-5, atol=1e-7), expected, got)
+    assert set(metrics) >= {"losses/critic", "q/mean", "q/mean_2", "q/target", "q/target_gap"}
+    assert float(metrics["q/target_gap"]) > 0
+
+
+def test_actor_and_targets_move_only_every_policy_delay_updates(learner, update):
+    state = learner.init(jax.random.PRNGKey(12))
+    for i in range(1, 5):
+        before = state
+        key = jax.random.PRNGKey(100 + i)
+        state, metrics = update(state, _batch(key), update_key(key))
+        assert int(state.updates) == i
+        assert not _leaves_equal(state.critic_params, before.critic_params)  # critics: every update
+        moved = i % CFG.policy_delay == 0
+        for name in ("actor_params", "target_actor_params", "target_critic_params", "actor_opt_state"):
+            assert _leaves_equal(getattr(state, name), getattr(before, name)) != moved, (i, name)
+        assert np.isnan(float(metrics["losses/actor"])) != moved
+
+
+def test_grouped_learn_equals_calling_update_in_turn(learner, update):
+    state = learner.init(jax.random.PRNGKey(13))
+    keys = jax.random.split(jax.random.PRNGKey(14), 4)
+    grouped, metrics = jax.jit(lambda s, k: learner.learn(s, _batch, k))(state, keys)
+    one_by_one = state
+    actor_losses = []
+    for k in keys:
+        one_by_one, m = update(one_by_one, _batch(k), update_key(k))
+        actor_losses.append(float(m["losses/actor"]))
+    jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6), grouped, one_by_one)
+    assert int(grouped.updates) == 4
+    assert float(metrics["losses/actor"]) == pytest.approx(np.nanmean(actor_losses), rel=1e-5)
+    with pytest.raises(ValueError, match="multiple of policy_delay"):
+        learner.learn(state, _batch, keys[:3])
+
+
+def test_critic_value_is_the_first_critic(learner):
+    state = learner.init(jax.random.PRNGKey(15))
+    batch = _batch(jax.random.PRNGKey(16))
+    np.testing.assert_array_equal(learner.critic_value(state, batch.obs, batch.action),
+                                  learner.q_value(first_critic(state.critic_params), batch.obs, batch.action))
+
+
+def test_delay_must_divide_the_updates_per_iteration(tmp_path):
+    config = replace_path(tiny_config(tmp_path, updates_per_step=3), "agent.algo", "td3")
+    with pytest.raises(ConfigError, match="policy_delay.*updates_per_step"):
+        config.validate()
+
+
+def _td3_config(ckpt_dir, chunks, **train):
+    return replace_path(tiny_config(ckpt_dir, chunks=chunks, updates_per_step=2, **train), "agent.algo", "td3")
+
+
+def test_td3_trains_checkpoints_resumes_bit_for_bit_and_loads(tmp_path):
+    straight = trainer.run(_td3_config(tmp_path / "straight", chunks=2), verbose=False)
+    half_dir = tmp_path / "half"
+    trainer.run(_td3_config(half_dir, chunks=1, save_replay=True), verbose=False)
+    resumed = trainer.run(_td3_config(half_dir, chunks=2, save_replay=True, resume=str(half_dir)), verbose=False)
+    assert resumed.fns is straight.fns and straight.fns.chunk._cache_size() == 1
+    jax.tree.map(np.testing.assert_array_equal, resumed.state, straight.state)
+    assert int(straight.state.agent.updates[0]) > 0
+    log = straight.records[0][-1]
+    for key in ("losses/critic", "losses/actor", "q/mean", "q/mean_2", "q/target_gap"):
+        assert log[key] is not None and np.isfinite(log[key]), key  # TD3's own metrics reach the log
+    policy, config = load_policy(tmp_path / "straight" / "seed_1")
+    assert config.agent.algo == "td3"
+    obs = np.asarray(straight.state.env_state.obs[1])
+    expected = straight.fns.learner.policy(trainer.seed_slice(straight.state.agent.actor_params, 1), obs)
+    np.testing.assert_array_equal(policy(obs), expected)
+    # a resume may not switch the algorithm
+    other = tmp_path / "other"
+    shutil.copytree(half_dir, other)
+    ddpg = replace_path(tiny_config(other, chunks=2, updates_per_step=2, resume=str(other)), "agent.algo", "ddpg")
+    with pytest.raises(ConfigError, match="agent.algo \\(saved 'td3', now 'ddpg'\\)"):
+        trainer.run(ddpg, verbose=False)
