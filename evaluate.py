@@ -1,7 +1,8 @@
 """Evaluate a trained biped policy: rollouts, the paper's statistics and gait classes, torques,
 plots and a video.
 
-    python evaluate.py ckpt/                      # the latest checkpoint, 20 episodes on MJX
+    python evaluate.py ckpt/                      # the best checkpoint (else the latest), 20 episodes on MJX
+    python evaluate.py ckpt/ --step latest        # the last checkpoint instead of the best
     python evaluate.py ckpt/ --step 1024000 --episodes 50 --param-noise off
     python evaluate.py ckpt/ --backend mujoco     # the same policy in MuJoCo's C engine
     python evaluate.py ckpt/ --override randomize.friction_std=0.3 --override env.episode_seconds=10
@@ -21,6 +22,8 @@ Gymnasium C-engine env `bipedjax.gym`), and writes into `--out` (default `<ckpt>
   fig09_translations.png       torso X / Y / Z over time (the paper's Figs. 9 and 12)
   fig13_orientation.png        torso roll / pitch / yaw over time
   gait_contacts.png            foot contact timeline (gait diagram)
+  eval_curve.png               time to walk: the in-training evaluations against wall-clock time
+                               (runs trained with --eval-interval)
   fig11_reward_by_gait.png     evaluation episode rewards by gait class (res1..res4)
   rollout.mp4                  the plotted episode rendered offscreen (skip with --no-video)
 
@@ -29,7 +32,8 @@ The per-episode figures and the video show the episode with the highest reward u
 from `--seed`, on both backends, so it meets the same physics parameters and initial pose.
 
 report.json (units: m, s, rad, N m, J; non-finite numbers are written as null):
-  checkpoint, checkpoint_step, backend ("mjx" | "mujoco"), episodes, seed, param_noise,
+  checkpoint, checkpoint_step, checkpoint_which ("best" | "latest" | "step"),
+  backend ("mjx" | "mujoco"), episodes, seed, param_noise,
   overrides {key: value}, reward_name, control_dt, episode_seconds,
   episode_reward {mean, median, std, min, max}    sums of the per-step reward, as the paper's
   episode_length {mean, min, max (steps), mean_seconds, full (steps of Tf)}
@@ -105,7 +109,7 @@ from bipedjax.config import (DEFAULT_MODEL_PATH, Config, ConfigError, GaitConfig
 from bipedjax.env import BipedEnv  # noqa: E402
 from bipedjax.randomize import SCALABLE_KINDS  # noqa: E402
 from bipedjax.rollout import Rollout, rollout_mjx, rollout_mujoco  # noqa: E402
-from bipedjax.runlog import read_training_log  # noqa: E402
+from bipedjax.runlog import read_records, read_training_log  # noqa: E402
 from bipedjax.video import render_episode  # noqa: E402
 
 
@@ -122,7 +126,9 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
         description="Evaluate a bipedjax checkpoint: episode statistics, gait classes (res1..res4), "
                     "torque analysis, the paper's figures and a video.")
     p.add_argument("ckpt", type=Path, help="run directory written by train.py (e.g. ckpt/)")
-    p.add_argument("--step", type=int, default=None, help="checkpoint step to load (default: the latest)")
+    p.add_argument("--step", default=None, metavar="best|latest|N",
+                   help="checkpoint to load: best (the run's best in-training evaluation, <ckpt>/best/), "
+                        "latest, or a step number (default: best when the run has one, else latest)")
     p.add_argument("--episodes", type=int, default=20, help="number of evaluation episodes (default: 20)")
     p.add_argument("--param-noise", choices=("on", "off"), default=None,
                    help="parameter-space noise on the physics: on (the run's noise kinds and scales), "
@@ -203,7 +209,7 @@ def apply_overrides(config: Config, gait_cfg: GaitConfig, items: Sequence[str]):
 # ----------------------------------------------------------------------------------------------
 # Loading
 # ----------------------------------------------------------------------------------------------
-def load(ckpt: Path, step: Optional[int]):
+def load(ckpt: Path, step: Optional[str]):
     """(policy, config) or an EvalError naming the directory and the problem."""
     try:
         return load_policy(ckpt, step)
@@ -250,11 +256,16 @@ def check_compatible(policy, config: Config, where: Path) -> BipedEnv:
     return env
 
 
+def _which(policy) -> str:
+    return {"best": "the best in-training evaluation's checkpoint", "latest": "the latest checkpoint",
+            "step": "the checkpoint asked for"}[policy.which]
+
+
 # ----------------------------------------------------------------------------------------------
 # Report
 # ----------------------------------------------------------------------------------------------
 def build_report(r: Rollout, gaits: List[Dict[str, Any]], torque: Dict[str, Any], *, backend: str,
-                 step: int, ckpt: Path, overrides: Dict[str, Any], config: Config, gait_cfg: GaitConfig,
+                 step: int, which: str, ckpt: Path, overrides: Dict[str, Any], config: Config, gait_cfg: GaitConfig,
                  param_noise: bool, seed: int, plot_episode: int) -> Dict[str, Any]:
     """report.json: every number of the evaluation (units: m, s, rad, N m, J)."""
     s = analysis.episode_stats(r)
@@ -269,6 +280,7 @@ def build_report(r: Rollout, gaits: List[Dict[str, Any]], torque: Dict[str, Any]
     return {
         "checkpoint": str(ckpt),
         "checkpoint_step": int(step),
+        "checkpoint_which": which,
         "backend": backend,
         "episodes": r.num_episodes,
         "seed": seed,
@@ -368,6 +380,11 @@ def make_figures(r: Rollout, gaits, rewards, run_dir: Path, out: Path, e: int, g
     else:
         written.append(plots.plot_training_reward(log, out / "fig05_training_reward.png"))
         written.append(plots.plot_reward_vs_q0(log, out / "fig06_reward_q0.png"))
+    evals = read_records(log_path, "eval") if log_path.is_file() else []
+    if evals:
+        written.append(plots.plot_eval_curve(evals, out / "eval_curve.png"))
+    else:
+        skipped["eval_curve.png"] = f"no in-training evaluations in {log_path} (train with --eval-interval)"
     note = f" ({gaits[e]['class']}, reward {rewards[e]:.2f})"
     written.append(plots.plot_joint_torques(r, e, out / "fig07_joint_torques.png", note))
     written.append(plots.plot_torque_energy(r, e, out / "fig08_torque_energy.png", note))
@@ -394,7 +411,7 @@ def evaluate_run(args: argparse.Namespace, run_dir: Path, out: Path) -> Dict[str
     """Evaluate one run directory into `out`; returns the report."""
     started = time.time()
     policy, config = load(run_dir, args.step)
-    step = int(getattr(policy, "step", args.step if args.step is not None else -1))
+    step = int(policy.step)
     gait_cfg = GaitConfig()
     try:
         if args.param_noise is not None:
@@ -407,7 +424,7 @@ def evaluate_run(args: argparse.Namespace, run_dir: Path, out: Path) -> Dict[str
     env = check_compatible(policy, config, run_dir)
     param_noise = bool(config.randomize.enabled)
 
-    print(f"evaluating {run_dir} step {step}: {args.episodes} episodes of {config.env.episode_seconds:g} s "
+    print(f"evaluating {run_dir} step {step} ({_which(policy)}): {args.episodes} episodes of {config.env.episode_seconds:g} s "
           f"on {args.backend}, parameter noise {'on' if param_noise else 'off'}"
           + (f", overrides {overrides}" if overrides else ""))
     keys = jax.random.split(jax.random.PRNGKey(args.seed), args.episodes)
@@ -426,7 +443,7 @@ def evaluate_run(args: argparse.Namespace, run_dir: Path, out: Path) -> Dict[str
         raise EvalError(f"--plot-episode {e} is out of range (0..{rollout.num_episodes - 1})")
 
     out.mkdir(parents=True, exist_ok=True)
-    report = build_report(rollout, gaits, torque, backend=args.backend, step=step, ckpt=run_dir,
+    report = build_report(rollout, gaits, torque, backend=args.backend, step=step, which=policy.which, ckpt=run_dir,
                           overrides=overrides, config=config, gait_cfg=gait_cfg, param_noise=param_noise,
                           seed=args.seed, plot_episode=e)
     figures, skipped = make_figures(rollout, gaits, rewards, getattr(policy, "run_dir", run_dir), out, e, gait_cfg)
@@ -451,8 +468,8 @@ def evaluate_run(args: argparse.Namespace, run_dir: Path, out: Path) -> Dict[str
     return report
 
 
-SEED_SUMMARY = ("checkpoint_step", "episode_reward", "falls", "forward_distance_mean", "forward_speed_mean",
-                "lateral_drift_mean", "gait_counts")
+SEED_SUMMARY = ("checkpoint_step", "checkpoint_which", "episode_reward", "falls", "forward_distance_mean",
+                "forward_speed_mean", "lateral_drift_mean", "gait_counts")
 """The fields of each seed's report that the summary report.json of a per-seed run repeats."""
 
 

@@ -7,6 +7,7 @@ time; the run's env config, parameter noise and reset strategy included), batche
 compiled program (`bipedjax.rollout.MjxRollout`, compiled at the first evaluation), and sorts
 them with the paper's gait rule (`bipedjax.gait`, its default thresholds). Metrics:
 
+  eval/episodes        episodes per evaluation
   eval/return          mean episode return
   eval/falls           episodes that ended before Tf (fall, stray, tip or blow-up)
   eval/length          mean episode length, s
@@ -47,6 +48,7 @@ def rollout_metrics(r: Rollout, gait_cfg: GaitConfig) -> Dict[str, float]:
     walk_fraction = float(np.mean([label == "res4" for label in labels]))
     falls = int(s["fell"].sum())
     return {
+        "eval/episodes": r.num_episodes,
         "eval/return": float(s["reward"].mean()),
         "eval/falls": falls,
         "eval/length": float(s["seconds"].mean()),

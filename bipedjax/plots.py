@@ -210,3 +210,27 @@ def plot_reward_by_gait(rewards: np.ndarray, labels: Sequence[str], path: Path) 
     fig.suptitle("Reward per gait class (cf. paper Fig. 11): res1 left hop, res2 right hop, "
                  "res3 too fast, res4 good walk")
     return _save(fig, path)
+
+
+def plot_eval_curve(evals: Sequence[Dict], path: Path) -> Path:
+    """Time to walk: the in-training evaluations (runlog "eval" records) against the run's
+    wall-clock time: the res4 share and the share of episodes without a fall, the best marked."""
+    minutes = np.asarray([r["wall_seconds"] for r in evals], np.float64) / 60.0
+    walk = np.asarray([r["eval/walk_fraction"] for r in evals])
+    upright = np.asarray([1.0 - r["eval/falls"] / r["eval/episodes"] for r in evals])
+    fig, ax = _figure(figsize=(9, 4.5))
+    ax.plot(minutes, walk, "o-", color=CLASS_COLORS["res4"], label="res4 (two legs, straight, no fall)")
+    ax.plot(minutes, upright, "s--", color="tab:gray", alpha=0.8, label="without a fall")
+    best = [i for i, r in enumerate(evals) if r.get("eval/best")]
+    if best:
+        i = best[-1]
+        ax.axvline(minutes[i], color="k", lw=0.8, ls=":")
+        ax.annotate(f"best: step {evals[i]['step']:,}", (minutes[i], walk[i]), textcoords="offset points",
+                    xytext=(5, 8))
+    ax.set_xlabel("training wall-clock time (min; compiles and evaluations included)")
+    ax.set_ylabel("share of evaluation episodes")
+    ax.set_ylim(-0.05, 1.05)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right")
+    ax.set_title("Evaluation inside training: time to walk")
+    return _save(fig, path)

@@ -175,6 +175,8 @@ def test_error_cases(run_dir, evaluate_module, capsys, tmp_path):
     assert str(corrupt) in msg and "corrupt" in msg
 
     assert "no step 7" in _fails(ev, capsys, run_dir, "--step", "7")
+    assert "has no best checkpoint" in _fails(ev, capsys, run_dir, "--step", "best")
+    assert "use best, latest or a step number" in _fails(ev, capsys, run_dir, "--step", "newest")
 
     # a checkpoint whose saved network does not match its parameters
     other_net = _copy_run(run_dir, tmp_path / "other_net")

@@ -141,3 +141,14 @@ def test_evaluation_inside_training_keeps_the_best_checkpoint(tmp_path):
     actor = trainer.seed_slice(result.state.agent.actor_params, 0)
     again = Evaluator(config, result.fns.learner)(actor)
     assert again == {k: v for k, v in evals[-1].items() if k.startswith("eval/") and k != "eval/best"}
+    # evaluate.py takes the best by default, says so, and draws the time-to-walk curve
+    import evaluate
+
+    args = ["--episodes", "1", "--backend", "mujoco", "--no-video"]
+    assert evaluate.main([str(tmp_path), *args, "--out", str(tmp_path / "e")]) == 0
+    report = json.loads((tmp_path / "e" / "report.json").read_text())
+    assert (report["checkpoint_which"], report["checkpoint_step"]) == ("best", evals[best]["step"])
+    assert "eval_curve.png" in report["figures"]
+    assert evaluate.main([str(tmp_path), *args, "--step", "latest", "--out", str(tmp_path / "l")]) == 0
+    report = json.loads((tmp_path / "l" / "report.json").read_text())
+    assert (report["checkpoint_which"], report["checkpoint_step"]) == ("latest", 3 * CHUNK_STEPS)
