@@ -7,12 +7,15 @@
   python train.py --num-seeds 4                     # 4 agents in one program: ckpt/seed_<k>/
   python train.py --eval-interval 100000            # evaluate as it trains; best checkpoint in ckpt/best/
   python train.py --resume ckpt/ --total-steps 4000000   # continue a run (its saved config)
+  python train.py --preset paper                    # the paper's settings (bipedjax.config.PAPER)
 
 Training and learner options are flat (--num-envs, --total-steps, --seed, --num-seeds,
 --ckpt-dir, --resume, --save-replay, --algo, --noise, --sigma, --actor-lr, --batch-size, ...);
 the env, reward and parameter-noise options are nested (--env.episode-seconds, --reward.name,
 --randomize.friction-std, ...). --reward NAME is short for --reward.name NAME, and the dotted
-names of the flat options work too (--train.num-envs = --num-envs).
+names of the flat options work too (--train.num-envs = --num-envs). --preset paper starts from the
+paper's settings (DDPG of its Table 1, r3, the MathWorks example's options and reset) instead of
+the defaults; other flags still apply on top.
 --total-steps counts agent steps summed over all envs. With --resume DIR the saved run's config
 is the default for every option; only total_steps, the log, checkpoint and evaluation settings,
 max_to_keep, progress, tensorboard and save_replay may differ (a change of --algo or of any
@@ -50,13 +53,26 @@ def _expand_aliases(argv: List[str]) -> List[str]:
     return out
 
 
-def _resume_dir(argv: List[str]) -> Optional[str]:
+def _flag_value(argv: List[str], flag: str) -> Optional[str]:
     for i, arg in enumerate(argv):
-        if arg == "--resume" and i + 1 < len(argv):
+        if arg == flag and i + 1 < len(argv):
             return argv[i + 1]
-        if arg.startswith("--resume="):
+        if arg.startswith(flag + "="):
             return arg.split("=", 1)[1]
     return None
+
+
+def _without_flag(argv: List[str], flag: str) -> List[str]:
+    """argv without `flag VALUE` / `flag=VALUE` (a flag train.py reads itself, not tyro)."""
+    out, skip = [], False
+    for i, arg in enumerate(argv):
+        if skip:
+            skip = False
+        elif arg == flag:
+            skip = True
+        elif not arg.startswith(flag + "="):
+            out.append(arg)
+    return out
 
 
 def _one_line(panel: str) -> str:
@@ -86,12 +102,18 @@ def parse_config(argv: List[str]):
     import tyro
 
     from bipedjax.checkpoint import load_config
-    from bipedjax.config import Config, replace_path
+    from bipedjax.config import PRESETS, Config, preset, replace_path
 
     argv = _expand_aliases(argv)
-    default = Config()
-    resume = _resume_dir(argv)
+    preset_name = _flag_value(argv, "--preset")
+    if "--preset" in argv and preset_name is None:
+        raise UsageError(f"--preset needs a name: {', '.join(PRESETS)}")
+    argv = _without_flag(argv, "--preset")
+    default = Config() if preset_name is None else preset(preset_name)
+    resume = _flag_value(argv, "--resume")
     if resume is not None:
+        if preset_name is not None:
+            raise UsageError("--preset cannot be combined with --resume: a resumed run keeps its saved config")
         default = replace_path(replace_path(load_config(resume), "train.resume", resume), "train.ckpt_dir", resume)
     captured = io.StringIO()
     try:

@@ -205,6 +205,15 @@ class RewardConfig:
     b9: float = 0.02
     """r3: weight of the sum of squared current actions (normalized torques u/3 N m)."""
 
+    touchdown_height: float = 0.001
+    """Feet touch the ground when their sole is below this height, in metres (for the opt-in
+    feet_air_time and step_length terms; the gait classifier's `GaitConfig.contact_height`)."""
+    min_air_time: float = 0.05
+    """A foot's landing counts as a touchdown after at least this long in the air, s (shorter
+    flights are contact chatter; 2 control steps)."""
+    air_time_target: float = 0.1
+    """feet_air_time pays the swing time beyond this at each touchdown, s (MuJoCo Playground's
+    0.1)."""
     extra_scales: Dict[str, float] = field(default_factory=dict)
     """Overrides or additions, term name -> scale, on top of the chosen reward's table (e.g.
     {"alive": 0.5} adds an alive bonus to r3). Scale 0 turns a term off; it stays logged."""
@@ -214,6 +223,8 @@ class RewardConfig:
         for f in dataclasses.fields(self):
             if f.name not in ("name", "extra_scales"):
                 _finite(f"reward.{f.name}", getattr(self, f.name))
+        for name in ("touchdown_height", "min_air_time", "air_time_target"):
+            _nonnegative(f"reward.{name}", getattr(self, name))
         for term, scale in self.extra_scales.items():
             _check(term in TERM_NAMES, f"reward.extra_scales: unknown reward term {term!r}; known terms: {', '.join(TERM_NAMES)}")
             _finite(f"reward.extra_scales[{term!r}]", scale)
@@ -517,6 +528,67 @@ class Config:
                    f"agent.policy_delay ({self.agent.policy_delay}) must divide train.updates_per_step "
                    f"({self.train.updates_per_step}) for td3")
         return self
+
+
+PAPER = {
+    # The learner of the paper's Table 1 with the MathWorks example's options.
+    "agent.algo": "ddpg",
+    "agent.actor_hidden": (400, 300),
+    "agent.critic_hidden": (400, 300),
+    "agent.actor_final_init": 5e-3,
+    "agent.critic_final_init": 5e-3,
+    "agent.critic_layer_norm": False,
+    "agent.mirror_batches": False,
+    "agent.actor_lr": 1e-3,
+    "agent.critic_lr": 1e-3,
+    "agent.actor_l2": 1e-5,
+    "agent.critic_l2": 2e-4,
+    "agent.grad_clip": 1.0,
+    "agent.discount": 0.99,
+    "agent.batch_size": 256,
+    "agent.tau": 5e-3,
+    "exploration.noise": "ou",
+    "exploration.theta": 1.0,
+    "exploration.mu": 0.0,
+    "exploration.sigma": 0.1,
+    "exploration.sigma_decay": 0.0,
+    "exploration.sigma_min": 0.0,
+    "train.replay_capacity": 1_000_000,
+    # The paper's proposed reward, its episodes and noise, and the example's reset.
+    "reward.name": "r3",
+    "env.episode_seconds": 20.0,
+    "env.control_dt": 0.025,
+    "env.reset_randomize": 0.5,
+    "env.reset_foot_offset": 0.05,
+    "env.reset_velocity_prob": 0.5,
+    "env.reset_forward_speed": 0.05,
+    "env.reset_lateral_speed": 0.025,
+    "env.init_joint_noise": 0.0,
+    "randomize.enabled": True,
+    "randomize.contact_stiffness": True,
+    "randomize.contact_stiffness_std": 0.1,
+    "randomize.contact_damping": True,
+    "randomize.contact_damping_std": 0.1,
+    "randomize.friction": True,
+    "randomize.friction_std": 0.1,
+}
+"""`--preset paper`: the paper's settings (DDPG of its Table 1, the MathWorks example's options,
+r3, 20 s episodes, parameter noise on contact stiffness, damping and friction with std 0.1, the
+example's reset), stated in full so that they hold whatever today's defaults are. What the paper
+does not give keeps our documented choices: r3's coefficients b1..b9, and the parallelism (envs,
+updates per iteration), which MATLAB's 4 workers do not translate into."""
+
+PRESETS = {"paper": PAPER}
+"""Named starting points for `train.py --preset NAME` (flags given beside it still apply)."""
+
+
+def preset(name: str) -> "Config":
+    """`Config()` with a preset's settings."""
+    _check(name in PRESETS, f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
+    config = Config()
+    for path, value in PRESETS[name].items():
+        config = replace_path(config, path, value)
+    return config
 
 
 def to_dict(config: Any) -> Dict[str, Any]:

@@ -28,7 +28,7 @@ from bipedjax import rewards
 from bipedjax.config import Config
 from bipedjax.randomize import apply_params
 from bipedjax.robot import ACTION_SIZE
-from bipedjax.task import OBS_SIZE, Task
+from bipedjax.task import OBS_SIZE, Feet, Task
 
 
 @struct.dataclass
@@ -88,6 +88,7 @@ class BipedEnv(brax_base.Env):
             "prev_action": jnp.zeros(ACTION_SIZE, jnp.float32),
             "step": jnp.zeros((), jnp.int32),
             "final_obs": episode.obs,
+            "feet": Feet.standing(),
         }
         return State(pipeline_state=data, obs=episode.obs, reward=zero, done=zero, metrics=self._metrics(
             {name: zero for name in rewards.TERM_NAMES}, zero), info=info, truncation=zero)
@@ -100,11 +101,13 @@ class BipedEnv(brax_base.Env):
         model = apply_params(self.mjx_model, self.task.nominal, info["params"])
         data = jax.lax.fori_loop(0, cfg.substeps, lambda _, d: mjx.step(model, d), before.replace(ctrl=action))
 
-        obs, reward, terms, terminated, blown_up = self.task.step(
-            data.qpos, data.qvel, before.qvel, action, info["prev_action"], info["z0"], state.obs)
+        foot_x, sole_height = self.task.foot_measures(data.geom_xpos, data.geom_xmat, model.geom_size)
+        obs, reward, terms, terminated, blown_up, feet = self.task.step(
+            data.qpos, data.qvel, before.qvel, action, info["prev_action"], info["z0"], state.obs, info["feet"],
+            foot_x, sole_height)
         step = info["step"] + 1
         truncated = (step >= cfg.episode_steps) & ~terminated
-        info = {**info, "prev_action": action, "step": step, "final_obs": obs}
+        info = {**info, "prev_action": action, "step": step, "final_obs": obs, "feet": feet}
         next_state = State(
             pipeline_state=data, obs=obs, reward=reward.astype(jnp.float32),
             done=terminated.astype(jnp.float32),
@@ -139,6 +142,7 @@ class BipedEnv(brax_base.Env):
             "z0": pick(episode.z0, state.info["z0"]),
             "prev_action": pick(jnp.zeros_like(state.info["prev_action"]), state.info["prev_action"]),
             "step": pick(jnp.zeros_like(state.info["step"]), state.info["step"]),
+            "feet": jax.tree.map(pick, Feet.standing(), state.info["feet"]),
         }
         return state.replace(pipeline_state=data, obs=pick(episode.obs, state.obs), info=info)
 

@@ -42,7 +42,7 @@ import numpy as np
 from bipedjax.config import Config, from_dict, to_dict
 from bipedjax.randomize import PhysicsParams, scale_params
 from bipedjax.robot import ACTION_SIZE, load_model
-from bipedjax.task import OBS_SIZE, Task, observe
+from bipedjax.task import OBS_SIZE, Feet, Task, observe
 
 ENV_ID = "bipedjax/Biped-v0"
 
@@ -108,6 +108,7 @@ class BipedGymEnv(gymnasium.Env):
         self._z0 = np.float32(0.0)
         self._obs = np.zeros(OBS_SIZE, np.float32)
         self._prev_action = np.zeros(ACTION_SIZE, np.float32)
+        self._feet = Feet.standing()
         self._step_count = 0
 
     # Gymnasium interface ------------------------------------------------------------------
@@ -134,6 +135,7 @@ class BipedGymEnv(gymnasium.Env):
         self._z0 = np.asarray(episode.z0)
         self._obs = np.asarray(episode.obs)
         self._prev_action = np.zeros(ACTION_SIZE, np.float32)
+        self._feet = Feet.standing()
         self._step_count = 0
         return self._obs.copy(), self._info({}, False)
 
@@ -147,9 +149,10 @@ class BipedGymEnv(gymnasium.Env):
         # MuJoCo C resets the data itself (and warns) on a non-finite or huge acceleration, where
         # MJX would let the NaN through: both count as blown up.
         engine_blown_up = self._bad_physics_warnings() > warnings_before
-        obs, reward, terms, terminated, blown_up = jax.device_get(self._fns.step(
-            self.data.qpos, self.data.qvel, prev_qvel, action, self._prev_action, self._z0, self._obs,
-            np.bool_(engine_blown_up)))
+        foot_x, sole_height = self.task.foot_measures(self.data.geom_xpos, self.data.geom_xmat, self.model.geom_size)
+        obs, reward, terms, terminated, blown_up, self._feet = jax.device_get(self._fns.step(
+            self.data.qpos, self.data.qvel, prev_qvel, action, self._prev_action, self._z0, self._obs, self._feet,
+            foot_x, sole_height, np.bool_(engine_blown_up)))
         self._obs = np.asarray(obs)
         self._prev_action = action
         self._step_count += 1
@@ -172,13 +175,14 @@ class BipedGymEnv(gymnasium.Env):
             self._renderer = None
 
     # helpers -----------------------------------------------------------------------------
-    def set_state(self, qpos, qvel, prev_action=None, z0=None, qacc_warmstart=None) -> np.ndarray:
+    def set_state(self, qpos, qvel, prev_action=None, z0=None, qacc_warmstart=None, feet=None) -> np.ndarray:
         """Put the physics in a given state (e.g. an MJX env's), keeping the episode's parameters.
 
         Returns the observation of that state. `prev_action` (default: unchanged) is the action
         the next reward's u_{t-1} refers to; `z0` the episode's initial torso height;
         `qacc_warmstart` (default zeros) the solver's warm start, which matters at the few solver
-        iterations the config uses.
+        iterations the config uses; `feet` (a `task.Feet`, default: unchanged) the feet's contact
+        state that the next step's touchdowns are judged from.
         """
         self.data.qpos[:] = np.asarray(qpos, np.float64)
         self.data.qvel[:] = np.asarray(qvel, np.float64)
@@ -188,6 +192,8 @@ class BipedGymEnv(gymnasium.Env):
             self._prev_action = np.asarray(prev_action, np.float32)
         if z0 is not None:
             self._z0 = np.asarray(z0, np.float32)
+        if feet is not None:
+            self._feet = Feet(*(np.asarray(x, np.float32) for x in feet))
         self._obs = np.asarray(observe(
             jnp.asarray(self.data.qpos, jnp.float32), jnp.asarray(self.data.qvel, jnp.float32),
             jnp.asarray(self._prev_action), self._z0, self.layout))

@@ -14,6 +14,11 @@ Here theta, phi, psi are pitch, roll and yaw; u are the normalized torques (acti
 u_{t-1} is the action before the one just applied, as printed (it is in the observation);
 zhat = z/z0 - 1 and h = z0, the env's initial torso height. Each term is logged, unscaled,
 under `reward/<term>` whatever its scale, so a term switched off (scale 0) stays visible.
+
+Two terms are in no table of the paper: feet_air_time and step_length look at the feet's
+touchdowns (a foot touches down when its sole comes within `RewardConfig.touchdown_height` of
+the floor after `min_air_time` in the air). They are opt-in additions to any reward through
+`RewardConfig.extra_scales` (e.g. {"step_length": 10.0}); r1, r2 and r3 stay as printed.
 """
 
 from __future__ import annotations
@@ -36,6 +41,10 @@ class RewardInputs(NamedTuple):
     z0: jnp.ndarray  # () the env's initial torso height h
     control_dt: float  # Ts
     episode_seconds: float  # Tf
+    touchdown: jnp.ndarray  # (2,) 1.0 for a foot (right, left) that touched down in this step
+    air_time: jnp.ndarray  # (2,) s, how long each foot had been in the air before this step
+    foot_x: jnp.ndarray  # (2,) m, the feet's fore-aft positions after the step
+    air_time_target: float  # s, the swing time feet_air_time pays from
 
 
 def forward_velocity(i: RewardInputs):
@@ -102,12 +111,25 @@ def vertical_accel_abs(i: RewardInputs):
     return jnp.abs((i.qvel[2] - i.prev_qvel[2]) / i.control_dt)
 
 
+def feet_air_time(i: RewardInputs):
+    """At each touchdown, the foot's time in the air beyond air_time_target (s): pays for real
+    steps over shuffling (MuJoCo Playground's locomotion term of the same name)."""
+    return jnp.sum(i.touchdown * (i.air_time - i.air_time_target))
+
+
+def step_length(i: RewardInputs):
+    """At each touchdown, how far (m) the landing foot is ahead of the other one: positive for
+    every step of a walk, negative for the trailing foot of a split-stance skip, which never
+    passes the leading one (the res1/res2 gaits)."""
+    return jnp.sum(i.touchdown * (i.foot_x - i.foot_x[::-1]))
+
+
 TERMS: Dict[str, Callable[[RewardInputs], jnp.ndarray]] = {
     f.__name__: f
     for f in (forward_velocity, lateral_velocity, vertical_velocity, forward_position_sq,
               lateral_position_sq, height_sq, height_error, alive, prev_action_effort,
               torque_effort, lateral_velocity_sq, vertical_velocity_sq, pitch_sq, roll_sq, yaw_sq,
-              vertical_accel_abs)
+              vertical_accel_abs, feet_air_time, step_length)
 }
 TERM_NAMES = tuple(TERMS)
 MIRROR_ODD_TERMS = ("lateral_velocity",)

@@ -50,6 +50,17 @@ def make_layout(mj_model: mujoco.MjModel) -> Layout:
     )
 
 
+def sole_heights(foot_pos, foot_mat, half_sizes):
+    """Lowest point above the floor of box feet: z - sum_j |R[2, j]| size_j.
+
+    foot_pos (..., 3) box centres, foot_mat (..., 9) row-major rotations (MuJoCo's geom_xmat),
+    half_sizes (3,) or broadcastable (..., 3) box half-sizes. Written with array methods only, so
+    numpy arrays (recorded rollouts, float64) and jax arrays (inside the env step) both work.
+    """
+    rot_z = foot_mat.reshape(*foot_mat.shape[:-1], 3, 3)[..., 2, :]  # world z of the box axes
+    return foot_pos[..., 2] - (abs(rot_z) * half_sizes).sum(-1)
+
+
 def euler_zyx(quat: jnp.ndarray) -> jnp.ndarray:
     """(yaw, pitch, roll) of a unit quaternion (w, x, y, z) along axis 0, Z-Y-X convention."""
     w, x, y, z = quat[0], quat[1], quat[2], quat[3]

@@ -27,6 +27,7 @@ from bipedjax.config import Config
 from bipedjax.env import BipedEnv
 from bipedjax.gym import BipedGymEnv
 from bipedjax.randomize import PhysicsParams, leg_geometry, scale_params
+from bipedjax.robot import sole_heights
 from bipedjax.task import Task
 
 PolicyFn = Callable[[Any], Any]
@@ -83,16 +84,6 @@ class Rollout:
         return (self.terminated & self.mask).any(1)
 
 
-def sole_heights(foot_pos: np.ndarray, foot_mat: np.ndarray, half_sizes: np.ndarray) -> np.ndarray:
-    """Lowest point above the floor of box feet: z - sum_j |R[2, j]| size_j.
-
-    foot_pos (..., 3) box centres, foot_mat (..., 9) row-major rotations (MuJoCo's geom_xmat),
-    half_sizes (3,) or broadcastable (..., 3) box half-sizes.
-    """
-    rot_z = np.asarray(foot_mat).reshape(*np.shape(foot_mat)[:-1], 3, 3)[..., 2, :]  # world z of the axes
-    return np.asarray(foot_pos)[..., 2] - np.sum(np.abs(rot_z) * half_sizes, axis=-1)
-
-
 def physics_params(factors: Dict[str, float]) -> PhysicsParams:
     """One episode's physics factors (an entry of `Rollout.params`) as the task's `PhysicsParams`."""
     return PhysicsParams(**{k: jnp.asarray(v, jnp.float32) for k, v in factors.items()})
@@ -124,7 +115,7 @@ def _make_rollout(task: Task, qpos0, qvel0, rec: Dict[str, np.ndarray], params: 
     mass, leg, foot_half = episode_physics(task, params)
     qpos = np.concatenate([np.asarray(qpos0)[:, None], rec["qpos"]], 1).astype(np.float64)
     qvel = np.concatenate([np.asarray(qvel0)[:, None], rec["qvel"]], 1).astype(np.float64)
-    sole = sole_heights(rec["foot_pos"], rec["foot_mat"], foot_half[:, None, None, :])
+    sole = sole_heights(np.asarray(rec["foot_pos"]), np.asarray(rec["foot_mat"]), foot_half[:, None, None, :])
     env_cfg = task.config.env
     return Rollout(
         qpos=qpos, qvel=qvel, torque=rec["torque"].astype(np.float64), joint_vel=qvel[..., joints],

@@ -30,7 +30,7 @@ from bipedjax import rewards
 from bipedjax.config import Config
 from bipedjax.randomize import (PhysicsParams, initial_torso_height, leg_geometry, model_fields, nominal_from_model,
                                 sample_params, write_model_fields)
-from bipedjax.robot import ACTION_SIZE, JOINT_NAMES, Layout, euler_zyx, load_model, make_layout
+from bipedjax.robot import ACTION_SIZE, JOINT_NAMES, Layout, euler_zyx, load_model, make_layout, sole_heights
 
 OBS_NAMES = (
     ("y", "zhat", "vx", "vy", "vz", "yaw", "pitch", "roll", "yaw_rate", "pitch_rate", "roll_rate")
@@ -111,6 +111,18 @@ class Episode(NamedTuple):
     key: jax.Array  # the key the episode carries on with
 
 
+class Feet(NamedTuple):
+    """Each foot's ground contact, carried from step to step (right, left)."""
+
+    contact: jax.Array  # (2,) float32, 1.0 while the sole is on the ground
+    air_time: jax.Array  # (2,) float32, s in the air so far (0 while on the ground)
+
+    @classmethod
+    def standing(cls) -> "Feet":
+        """Both feet on the floor (every reset pose)."""
+        return cls(jnp.ones(2, jnp.float32), jnp.zeros(2, jnp.float32))
+
+
 class TaskStep(NamedTuple):
     """The task's view of one control step, after the physics ran."""
 
@@ -119,6 +131,7 @@ class TaskStep(NamedTuple):
     terms: Dict[str, jax.Array]  # every reward term, unscaled
     terminated: jax.Array  # () bool: fall, stray, tip or blow-up
     blown_up: jax.Array  # () bool
+    feet: Feet  # the feet's contact after the step
 
 
 class Task:
@@ -179,8 +192,11 @@ class Task:
         return (leg_angles(-offset, height, g.thigh, g.shank), leg_angles(offset, height, g.thigh, g.shank),
                 velocity)
 
-    def step(self, qpos, qvel, prev_qvel, action, prev_action, z0, prev_obs, engine_blown_up=False) -> TaskStep:
-        """Observation, reward and termination after one control step.
+    def step(self, qpos, qvel, prev_qvel, action, prev_action, z0, prev_obs, feet: Feet, foot_x, sole_height,
+             engine_blown_up=False) -> TaskStep:
+        """Observation, reward and termination after one control step; `feet` is the feet's
+        contact before it, `foot_x` and `sole_height` (2,) where the feet are after it
+        (`foot_measures`).
 
         A blown-up step (non-finite or exceeding max_qvel, or flagged by the engine) reports
         nothing from the bad physics: reward and terms 0, the last good observation `prev_obs`,
@@ -189,9 +205,12 @@ class Task:
         cfg = self.config.env
         qpos, qvel = qpos.astype(jnp.float32), qvel.astype(jnp.float32)
         blown_up = is_blown_up(qpos, qvel, cfg.max_qvel) | engine_blown_up
+        feet, touchdown, air_time = self._feet_step(feet, jnp.asarray(sole_height, jnp.float32))
         inputs = rewards.RewardInputs(
             qpos=qpos, qvel=qvel, prev_qvel=prev_qvel.astype(jnp.float32), action=action,
-            prev_action=prev_action, z0=z0, control_dt=cfg.control_dt, episode_seconds=cfg.episode_seconds)
+            prev_action=prev_action, z0=z0, control_dt=cfg.control_dt, episode_seconds=cfg.episode_seconds,
+            touchdown=touchdown, air_time=air_time, foot_x=jnp.asarray(foot_x, jnp.float32),
+            air_time_target=self.config.reward.air_time_target)
         terms = rewards.compute_terms(inputs)
         reward = rewards.total_reward(terms, self.reward_scales)
         obs = observe(qpos, qvel, action, z0, self.layout)
@@ -199,7 +218,23 @@ class Task:
         terms = {k: jnp.where(blown_up, 0.0, v) for k, v in terms.items()}
         obs = jnp.where(blown_up, prev_obs, obs)
         terminated = is_terminated(qpos, cfg) | blown_up
-        return TaskStep(obs, reward, terms, terminated, blown_up)
+        return TaskStep(obs, reward, terms, terminated, blown_up, feet)
+
+    def _feet_step(self, feet: Feet, sole_height: jax.Array):
+        """(the feet after a step, touchdown (2,), each foot's time in the air up to it)."""
+        r = self.config.reward
+        contact = sole_height < r.touchdown_height
+        air_time = feet.air_time + self.config.env.control_dt
+        touchdown = contact & (feet.contact == 0) & (air_time >= r.min_air_time)
+        after = Feet(contact.astype(jnp.float32), jnp.where(contact, 0.0, air_time).astype(jnp.float32))
+        return after, touchdown.astype(jnp.float32), air_time
+
+    def foot_measures(self, geom_xpos, geom_xmat, geom_size):
+        """(fore-aft position, sole height) of each foot (2,), from an engine's geom positions,
+        rotations (ngeom, 9 or 3 x 3) and the env's own geom sizes."""
+        feet = self.nominal.foot_geoms
+        pos, mat = geom_xpos[feet], geom_xmat[feet].reshape(len(feet), 9)
+        return pos[:, 0], sole_heights(pos, mat, geom_size[feet])
 
     def physics_fields(self, params: PhysicsParams) -> Dict[str, jax.Array]:
         """The model fields, by MjModel name, that carry an episode's physics parameters."""

@@ -65,7 +65,8 @@ def test_same_state_and_action_give_the_same_observation_and_reward(short_env):
         actions = rng.uniform(-0.5, 0.5, (N, 6)).astype(np.float32)
         d = state.pipeline_state
         for i in np.flatnonzero(alive):
-            envs[i].set_state(d.qpos[i], d.qvel[i], state.info["prev_action"][i], qacc_warmstart=d.qacc_warmstart[i])
+            envs[i].set_state(d.qpos[i], d.qvel[i], state.info["prev_action"][i], qacc_warmstart=d.qacc_warmstart[i],
+                              feet=jax.tree.map(lambda x: x[i], state.info["feet"]))
         state = short_env.step(state, actions)
         for i in np.flatnonzero(alive):
             obs, reward, terminated, truncated, info = envs[i].step(actions[i])

@@ -21,14 +21,16 @@ def quat_from_euler(yaw=0.0, pitch=0.0, roll=0.0):
 
 
 def inputs(x=0.0, y=0.0, z=Z0, euler=(0.0, 0.0, 0.0), v=(0.0, 0.0, 0.0), prev_v=(0.0, 0.0, 0.0),
-           action=np.zeros(6), prev_action=np.zeros(6)):
+           action=np.zeros(6), prev_action=np.zeros(6), touchdown=(0.0, 0.0), air_time=(0.0, 0.0),
+           foot_x=(0.0, 0.0)):
     qpos = np.zeros(13)
     qpos[:3] = x, y, z
     qpos[3:7] = quat_from_euler(*euler)
     qvel, prev_qvel = np.zeros(12), np.zeros(12)
     qvel[:3], prev_qvel[:3] = v, prev_v
     return rewards.RewardInputs(jnp.asarray(qpos), jnp.asarray(qvel), jnp.asarray(prev_qvel),
-                                jnp.asarray(action), jnp.asarray(prev_action), jnp.asarray(Z0), TS, TF)
+                                jnp.asarray(action), jnp.asarray(prev_action), jnp.asarray(Z0), TS, TF,
+                                jnp.asarray(touchdown), jnp.asarray(air_time), jnp.asarray(foot_x), 0.1)
 
 
 def terms(**kw):
@@ -39,7 +41,8 @@ def test_standing_still_costs_nothing_but_effort():
     t = terms(action=np.full(6, 0.5), prev_action=np.full(6, 0.1))
     for name in ("forward_velocity", "lateral_velocity", "vertical_velocity", "forward_position_sq",
                  "lateral_position_sq", "height_sq", "height_error", "lateral_velocity_sq",
-                 "vertical_velocity_sq", "pitch_sq", "roll_sq", "yaw_sq", "vertical_accel_abs"):
+                 "vertical_velocity_sq", "pitch_sq", "roll_sq", "yaw_sq", "vertical_accel_abs",
+                 "feet_air_time", "step_length"):
         assert t[name] == pytest.approx(0.0, abs=1e-7), name
     assert t["alive"] == pytest.approx(TS / TF)
     assert t["torque_effort"] == pytest.approx(6 * 0.25)
@@ -124,3 +127,17 @@ def test_unknown_reward_and_term_are_refused():
         Config(reward=RewardConfig(extra_scales={"speed": 1.0})).validate()
     with pytest.raises(ConfigError, match="reward.b8 must be a finite number"):
         Config(reward=RewardConfig(b8=float("nan"))).validate()
+
+
+def test_touchdown_terms_pay_steps_that_pass_the_other_foot():
+    # the left foot lands 6 cm ahead of the right after 0.3 s in the air: a walking step
+    t = terms(touchdown=(0.0, 1.0), air_time=(0.0, 0.3), foot_x=(0.10, 0.16))
+    assert t["step_length"] == pytest.approx(0.06) and t["feet_air_time"] == pytest.approx(0.3 - 0.1)
+    # the trailing foot of a skip lands behind the leading one: the step counts against it
+    assert terms(touchdown=(1.0, 0.0), air_time=(0.2, 0.0), foot_x=(0.10, 0.16))["step_length"] == pytest.approx(-0.06)
+    # no touchdown, nothing paid, wherever the feet are
+    assert terms(foot_x=(0.0, 0.3), air_time=(0.5, 0.5))["step_length"] == 0.0
+    for name in ("feet_air_time", "step_length"):  # opt-in: in no table of the paper
+        assert all(name not in rewards.reward_scales(RewardConfig(name=r)) for r in ("r1", "r2", "r3"))
+    with_step = RewardConfig(name="r1", extra_scales={"step_length": 10.0})
+    assert rewards.reward_scales(with_step)["step_length"] == 10.0

@@ -122,3 +122,28 @@ def test_mirror_maps_match_the_mirrored_physics():
     assert np.abs(obs_a[0]) > 1e-4  # the trajectory did leave the symmetry plane
     a.close()
     b.close()
+
+
+def test_touchdowns_are_seen_and_paid_by_their_step_length():
+    from bipedjax.gym import BipedGymEnv
+
+    config = Config(env=EnvConfig(episode_seconds=3.0)).validate()
+    env = BipedGymEnv(config)
+    env.reset(options={"key": jax.random.PRNGKey(0)})
+    rng = np.random.default_rng(1)
+    touchdowns = 0
+    for _ in range(config.env.episode_steps):
+        before = env._feet
+        _, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, 6).astype(np.float32))
+        foot_x, sole = env.task.foot_measures(env.data.geom_xpos, env.data.geom_xmat, env.model.geom_size)
+        air = np.asarray(before.air_time) + config.env.control_dt
+        landed = (sole < config.reward.touchdown_height) & (np.asarray(before.contact) == 0) & (
+            air >= config.reward.min_air_time)
+        expected = sum(foot_x[i] - foot_x[1 - i] for i in np.flatnonzero(landed))
+        assert info["reward/step_length"] == pytest.approx(expected, abs=1e-6)
+        assert info["reward/feet_air_time"] == pytest.approx(float(np.sum(landed * (air - 0.1))), abs=1e-6)
+        touchdowns += int(landed.sum())
+        if terminated or truncated:
+            break
+    env.close()
+    assert touchdowns >= 3  # random torques make the feet leave and touch the ground

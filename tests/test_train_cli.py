@@ -88,3 +88,18 @@ def test_smoke_train_then_load(tmp_path):
     action = np.asarray(policy(np.zeros((3, 29), np.float32)))
     assert action.shape == (3, 6) and np.all(np.abs(action) <= 1)
     assert (ckpt / "metrics.jsonl").is_file()
+
+
+def test_preset_paper_gives_the_papers_settings_and_flags_still_apply():
+    from bipedjax.config import PAPER, get_path
+
+    cfg = train.parse_config(["--preset", "paper"])
+    for path, value in PAPER.items():
+        assert get_path(cfg, path) == value, path
+    assert (cfg.agent.algo, cfg.reward.name, cfg.agent.actor_hidden) == ("ddpg", "r3", (400, 300))
+    tweaked = train.parse_config(["--preset=paper", "--num-envs", "8", "--reward", "r1"])
+    assert (tweaked.train.num_envs, tweaked.reward.name, tweaked.agent.algo) == (8, "r1", "ddpg")
+    with pytest.raises(Exception, match="unknown preset 'fast'"):
+        train.parse_config(["--preset", "fast"])
+    with pytest.raises(train.UsageError, match="--preset cannot be combined with --resume"):
+        train.parse_config(["--preset", "paper", "--resume", "ckpt/"])

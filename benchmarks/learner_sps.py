@@ -1,0 +1,140 @@
+"""TD3 beside DDPG: what an update and a training iteration cost, at the same batch and networks,
+in one run.
+
+    python benchmarks/learner_sps.py                          # 400-300 and 256-256 nets, 1 and 2 seeds
+    python benchmarks/learner_sps.py --quick --json /tmp/learner_sps.json
+
+For each network size and seed count, three training chunks (`bipedjax.program.make_train` at the
+default config but for the algorithm and the networks; warm-up 0, so every timed iteration
+learns `updates_per_step` updates of the default minibatch):
+  ddpg        DDPG
+  td3         TD3 as the trainer runs it: `TD3.learn` scans groups of policy_delay critic updates
+              followed by one actor and target update
+  td3_cond    TD3 through `update` called in a plain scan: the delay is a `lax.cond` on the
+              update count, which under the seed vmap (a batched count) becomes a select that
+              computes the actor update at every critic update; the baseline that shows the
+              grouped scan makes the delay real
+They are compiled first, then timed in interleaved rounds after a warm-up call, each call ended by
+block_until_ready; figures are medians of `--repeats` rounds. Reported per line: agent steps/s,
+updates/s (critic updates for TD3) and the cost of one iteration relative to DDPG's in the same
+run. On a shared machine absolute figures move by the minute; read the ratios.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from typing import Any, Dict, List, Sequence
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+import common  # noqa: E402  (imports bipedjax quietly before mujoco.mjx)
+
+import jax  # noqa: E402
+
+from bipedjax import program  # noqa: E402
+from bipedjax.config import Config, replace_path  # noqa: E402
+from bipedjax.learner import scan_updates  # noqa: E402
+from bipedjax.robot import ACTION_SIZE  # noqa: E402
+from bipedjax.task import OBS_SIZE  # noqa: E402
+from bipedjax.td3 import TD3  # noqa: E402
+
+NETWORKS = ((400, 300), (256, 256))
+QUICK_CAPACITY = 4096
+
+
+class TD3WithCond(TD3):
+    """TD3 whose `learn` calls `update` in a plain scan (the delay as a lax.cond): the baseline."""
+
+    def learn(self, state, sample, keys):
+        return scan_updates(self.update, state, sample, keys)
+
+
+def _config(algo: str, hidden: Sequence[int], num_seeds: int, iterations: int, quick: bool) -> Config:
+    cfg = Config()
+    for path, value in (("agent.algo", algo), ("agent.actor_hidden", tuple(hidden)),
+                        ("agent.critic_hidden", tuple(hidden)), ("train.num_seeds", num_seeds),
+                        ("train.chunk_iterations", iterations), ("train.warmup_steps", 0)):
+        cfg = replace_path(cfg, path, value)
+    if quick:
+        cfg = replace_path(replace_path(cfg, "train.replay_capacity", QUICK_CAPACITY), "train.num_envs",
+                           common.QUICK_NUM_ENVS[0])
+    return cfg.validate()
+
+
+def measure(hidden: Sequence[int], num_seeds: int, iterations: int, repeats: int, quick: bool) -> List[Dict[str, Any]]:
+    """One line per variant for one network size and seed count, timed interleaved."""
+    variants = {}
+    for name, algo in (("ddpg", "ddpg"), ("td3", "td3"), ("td3_cond", "td3")):
+        cfg = _config(algo, hidden, num_seeds, iterations, quick)
+        learner = TD3WithCond(cfg.agent, OBS_SIZE, ACTION_SIZE) if name == "td3_cond" else None
+        fns = program.make_train(cfg, learner)
+        ts = fns.init(program.seed_keys(cfg))
+        start = time.perf_counter()
+        compiled = fns.chunk.lower(ts).compile()
+        variants[name] = {"cfg": cfg, "chunk": compiled, "ts": ts, "compile_s": time.perf_counter() - start}
+
+    def runner(v):
+        def run():
+            v["ts"], metrics = v["chunk"](v["ts"])
+            return metrics
+        return run
+
+    seconds = common.time_interleaved({k: runner(v) for k, v in variants.items()}, repeats=repeats, warmup=1)
+    ddpg_s = common.median(seconds["ddpg"])
+    rows = []
+    for name, v in variants.items():
+        s = common.median(seconds[name])
+        t = v["cfg"].train
+        rows.append({
+            "variant": name, "hidden": list(hidden), "num_seeds": num_seeds, "num_envs": t.num_envs,
+            "updates_per_step": t.updates_per_step, "batch_size": v["cfg"].agent.batch_size,
+            "iterations": iterations, "agent_sps": iterations * t.num_envs * num_seeds / s,
+            "updates_per_s": iterations * t.updates_per_step * num_seeds / s,
+            "cost_vs_ddpg": s / ddpg_s, "spread": common.spread(seconds[name]), "compile_s": v["compile_s"],
+            "seconds": seconds[name],
+        })
+        common.log(_line(rows[-1]))
+    return rows
+
+
+def _line(r: Dict[str, Any]) -> str:
+    return (f"{r['variant']:9s} nets {'-'.join(map(str, r['hidden'])):8s} seeds {r['num_seeds']}  "
+            f"{r['agent_sps']:8,.0f} agent steps/s  {r['updates_per_s']:6,.0f} updates/s  "
+            f"x{r['cost_vs_ddpg']:.2f} of ddpg (spread {r['spread']:.2f}, compile {r['compile_s']:.0f} s)")
+
+
+def benchmark(quick: bool = False, repeats: int = 3) -> Dict[str, Any]:
+    iterations = common.QUICK_STEPS_PER_CALL if quick else 20
+    networks = NETWORKS[:1] if quick else NETWORKS
+    seeds = (1,) if quick else (1, 2)
+    rows = [row for hidden in networks for n in seeds for row in measure(hidden, n, iterations, repeats, quick)]
+    return {"rows": rows, "quick": quick, "devices": [str(d) for d in jax.devices()]}
+
+
+def markdown(result: Dict[str, Any]) -> str:
+    header = ("variant", "networks", "seeds", "agent steps/s", "updates/s", "iteration cost vs DDPG")
+    rows = [[r["variant"], "-".join(map(str, r["hidden"])), r["num_seeds"], round(r["agent_sps"]),
+             round(r["updates_per_s"]), f"{r['cost_vs_ddpg']:.2f}"] for r in result["rows"]]
+    return common.markdown_table(header, rows)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--quick", action="store_true", help="one network size, one seed, a small batch")
+    parser.add_argument("--json", default=None, help="write the results here")
+    args = parser.parse_args(argv)
+    result = benchmark(quick=args.quick, repeats=args.repeats)
+    print(markdown(result))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({**result, "machine": common.machine_info(), "versions": common.versions()}, f, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
