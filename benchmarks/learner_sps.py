@@ -17,7 +17,10 @@ learns `updates_per_step` updates of the default minibatch):
 They are compiled first, then timed in interleaved rounds after a warm-up call, each call ended by
 block_until_ready; figures are medians of `--repeats` rounds. Reported per line: agent steps/s,
 updates/s (critic updates for TD3) and the cost of one iteration relative to DDPG's in the same
-run. On a shared machine absolute figures move by the minute; read the ratios.
+run. The same three learners are also timed alone (`learn`: updates_per_step updates on
+minibatches drawn from a fixed random replay, vmapped over the seeds, no env step), which gives the
+cost of the updates themselves relative to DDPG's. On a shared machine absolute figures move by
+the minute; read the ratios.
 """
 
 from __future__ import annotations
@@ -34,16 +37,19 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import common  # noqa: E402  (imports bipedjax quietly before mujoco.mjx)
 
 import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
 
 from bipedjax import program  # noqa: E402
 from bipedjax.config import Config, replace_path  # noqa: E402
 from bipedjax.learner import scan_updates  # noqa: E402
+from bipedjax.replay import Transition  # noqa: E402
 from bipedjax.robot import ACTION_SIZE  # noqa: E402
 from bipedjax.task import OBS_SIZE  # noqa: E402
 from bipedjax.td3 import TD3  # noqa: E402
 
 NETWORKS = ((400, 300), (256, 256))
 QUICK_CAPACITY = 4096
+UPDATE_REPLAY_ROWS = 65536  # the fixed random replay the update-only timing samples from
 
 
 class TD3WithCond(TD3):
@@ -65,6 +71,27 @@ def _config(algo: str, hidden: Sequence[int], num_seeds: int, iterations: int, q
     return cfg.validate()
 
 
+def _update_only(learner, cfg: Config):
+    """A jitted `learn` alone, as many updates as a timed chunk learns: (state, key) -> state, over
+    the seed axis, no env step."""
+    n, batch = cfg.train.updates_per_step * cfg.train.chunk_iterations, cfg.agent.batch_size
+    k = jax.random.split(jax.random.PRNGKey(0), 4)
+    rows = UPDATE_REPLAY_ROWS
+    data = Transition(obs=jax.random.normal(k[0], (rows, OBS_SIZE)),
+                      action=jax.random.uniform(k[1], (rows, ACTION_SIZE), minval=-1.0, maxval=1.0),
+                      reward=jax.random.normal(k[2], (rows,)), next_obs=jax.random.normal(k[3], (rows, OBS_SIZE)),
+                      done=jnp.zeros((rows,)))
+
+    def sample(key):
+        idx = jax.random.randint(key, (batch,), 0, rows)
+        return jax.tree.map(lambda a: jnp.take(a, idx, axis=0), data)
+
+    def learn(state, key):
+        return learner.learn(state, sample, jax.random.split(key, n))[0]
+
+    return jax.jit(jax.vmap(learn))
+
+
 def measure(hidden: Sequence[int], num_seeds: int, iterations: int, repeats: int, quick: bool) -> List[Dict[str, Any]]:
     """One line per variant for one network size and seed count, timed interleaved."""
     variants = {}
@@ -75,7 +102,13 @@ def measure(hidden: Sequence[int], num_seeds: int, iterations: int, repeats: int
         ts = fns.init(program.seed_keys(cfg))
         start = time.perf_counter()
         compiled = fns.chunk.lower(ts).compile()
-        variants[name] = {"cfg": cfg, "chunk": compiled, "ts": ts, "compile_s": time.perf_counter() - start}
+        learner = learner or program.make_learner(cfg)
+        update_fn = _update_only(learner, cfg)
+        keys = jax.random.split(jax.random.PRNGKey(1), num_seeds)
+        agent = jax.vmap(learner.init)(keys)
+        jax.block_until_ready(update_fn(agent, keys))
+        variants[name] = {"cfg": cfg, "chunk": compiled, "ts": ts, "compile_s": time.perf_counter() - start,
+                          "update_fn": update_fn, "agent": agent, "keys": keys}
 
     def runner(v):
         def run():
@@ -83,8 +116,17 @@ def measure(hidden: Sequence[int], num_seeds: int, iterations: int, repeats: int
             return metrics
         return run
 
+    def update_runner(v):
+        def run():
+            v["agent"] = v["update_fn"](v["agent"], v["keys"])
+            return v["agent"]
+        return run
+
     seconds = common.time_interleaved({k: runner(v) for k, v in variants.items()}, repeats=repeats, warmup=1)
     ddpg_s = common.median(seconds["ddpg"])
+    update_seconds = common.time_interleaved({k: update_runner(v) for k, v in variants.items()},
+                                             repeats=repeats, warmup=1)
+    ddpg_update_s = common.median(update_seconds["ddpg"])
     rows = []
     for name, v in variants.items():
         s = common.median(seconds[name])
@@ -96,6 +138,9 @@ def measure(hidden: Sequence[int], num_seeds: int, iterations: int, repeats: int
             "updates_per_s": iterations * t.updates_per_step * num_seeds / s,
             "cost_vs_ddpg": s / ddpg_s, "spread": common.spread(seconds[name]), "compile_s": v["compile_s"],
             "seconds": seconds[name],
+            "update_only_ms": 1e3 * common.median(update_seconds[name]) / (t.updates_per_step * iterations),
+            "update_cost_vs_ddpg": common.median(update_seconds[name]) / ddpg_update_s,
+            "update_seconds": update_seconds[name],
         })
         common.log(_line(rows[-1]))
     return rows
@@ -104,7 +149,8 @@ def measure(hidden: Sequence[int], num_seeds: int, iterations: int, repeats: int
 def _line(r: Dict[str, Any]) -> str:
     return (f"{r['variant']:9s} nets {'-'.join(map(str, r['hidden'])):8s} seeds {r['num_seeds']}  "
             f"{r['agent_sps']:8,.0f} agent steps/s  {r['updates_per_s']:6,.0f} updates/s  "
-            f"x{r['cost_vs_ddpg']:.2f} of ddpg (spread {r['spread']:.2f}, compile {r['compile_s']:.0f} s)")
+            f"x{r['cost_vs_ddpg']:.2f} of ddpg (spread {r['spread']:.2f}, compile {r['compile_s']:.0f} s); "
+            f"updates alone {r['update_only_ms']:.2f} ms per update (all seeds), x{r['update_cost_vs_ddpg']:.2f} of ddpg")
 
 
 def benchmark(quick: bool = False, repeats: int = 3) -> Dict[str, Any]:
@@ -116,9 +162,11 @@ def benchmark(quick: bool = False, repeats: int = 3) -> Dict[str, Any]:
 
 
 def markdown(result: Dict[str, Any]) -> str:
-    header = ("variant", "networks", "seeds", "agent steps/s", "updates/s", "iteration cost vs DDPG")
+    header = ("variant", "networks", "seeds", "agent steps/s", "updates/s", "iteration cost vs DDPG",
+              "ms per update, all seeds (alone)", "update cost vs DDPG")
     rows = [[r["variant"], "-".join(map(str, r["hidden"])), r["num_seeds"], round(r["agent_sps"]),
-             round(r["updates_per_s"]), f"{r['cost_vs_ddpg']:.2f}"] for r in result["rows"]]
+             round(r["updates_per_s"]), f"{r['cost_vs_ddpg']:.2f}", f"{r['update_only_ms']:.2f}",
+             f"{r['update_cost_vs_ddpg']:.2f}"] for r in result["rows"]]
     return common.markdown_table(header, rows)
 
 

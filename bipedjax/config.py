@@ -16,7 +16,7 @@ from typing import Annotated, Any, Dict, List, Literal, Optional, Tuple, get_arg
 
 import tyro
 
-from bipedjax.rewards import MIRROR_ODD_TERMS, REWARD_TABLES, TERM_NAMES, reward_scales
+from bipedjax.rewards import REWARD_TABLES, TERM_NAMES
 
 DEFAULT_MODEL_PATH = str(Path(__file__).resolve().parent.parent / "models" / "biped.xml")
 
@@ -89,9 +89,11 @@ class EnvConfig:
     """Half-width in m/s of that initial forward velocity U(+-this) (MathWorks 0.05)."""
     reset_lateral_speed: float = 0.025
     """Half-width in m/s of that initial lateral velocity U(+-this) (MathWorks 0.025)."""
-    init_joint_noise: float = 0.0
+    init_joint_noise: float = 0.15
     """Half-width in radians of a uniform perturbation of the initial joint angles, on top of the
-    stance (0: none)."""
+    stance (0: none, the paper's fixed start). On by default because it breaks the left-right
+    symmetry of the start, which mirrored minibatches need before an alternating gait appears
+    (benchmarks/results/walking.md)."""
     fall_height: float = 0.1
     """Terminate when the torso centre falls below this height in metres (the example's 0.1 m; the
     torso centre starts at 0.22 m)."""
@@ -144,8 +146,11 @@ class RewardConfig:
     The paper gives r1's numbers; k1..k9 and b1..b9 are not given, the defaults below are ours.
     """
 
-    name: RewardName = "r3"
-    """Which reward: r1 (Heess et al., Eq. 10), r2 (Eq. 11) or r3 (the paper's proposal, Eq. 12)."""
+    name: RewardName = "r1"
+    """Which reward: r1 (Heess et al., Eq. 10), r2 (Eq. 11) or r3 (the paper's proposal, Eq. 12).
+    The default is r1 (the MathWorks example's reward): its -3 y^2 keeps the walk straight, where
+    r3 with our b1..b9 sees only the lateral velocity and drifts (benchmarks/results/walking.md);
+    `--preset paper` uses r3."""
 
     # r1 = v_x - 3 y^2 - 50 zhat^2 + 25 Ts/Tf - 0.02 sum(u_{t-1}^2), as printed.
     r1_forward_velocity: float = 1.0
@@ -307,13 +312,15 @@ class AgentConfig:
     """The learner: networks, optimizers and the update (the paper's Table 1, the MathWorks
     example's options). DDPG and TD3 share every field but the TD3 ones at the end."""
 
-    algo: AlgoName = "ddpg"
+    algo: AlgoName = "td3"
     """Learning algorithm: ddpg (the paper's Table 1) or td3 (Fujimoto et al.: twin critics,
     clipped double-Q target with target policy smoothing, delayed actor and target updates;
-    the paper's and MathWorks' second agent)."""
-    actor_hidden: Tuple[int, ...] = (400, 300)
-    """Actor hidden layer sizes, each followed by ReLU: obs -> 400 -> 300 -> 6 -> tanh (MathWorks)."""
-    critic_hidden: Tuple[int, ...] = (400, 300)
+    the paper's and MathWorks' second agent). The default is td3: on this env it holds the
+    critic's overestimation down where DDPG oscillates (benchmarks/results/walking.md)."""
+    actor_hidden: Tuple[int, ...] = (256, 256)
+    """Actor hidden layer sizes, each followed by ReLU: obs -> 256 -> 256 -> 6 -> tanh (the
+    paper's and MathWorks' 400-300 is in `--preset paper`)."""
+    critic_hidden: Tuple[int, ...] = (256, 256)
     """Critic observation-path layer sizes (ReLU between them, none after the last); the action
     path is one linear layer of the last size, added to the observation path, then ReLU -> 1."""
     actor_final_init: float = 5e-3
@@ -321,10 +328,12 @@ class AgentConfig:
     used 3e-3). Other layers: U(+-1/sqrt(fan_in)), weights and biases."""
     critic_final_init: float = 5e-3
     """Half-width of the uniform init of the critic's last layer (MathWorks 5e-3; Lillicrap 3e-3)."""
-    actor_lr: float = 1e-3
-    """Actor Adam learning rate (the paper: 1e-3)."""
-    critic_lr: float = 1e-3
-    """Critic Adam learning rate (the paper: 1e-3)."""
+    actor_lr: float = 3e-4
+    """Actor Adam learning rate (the paper: 1e-3, in `--preset paper`). 3e-4 by default, as in
+    Fujimoto et al.'s TD3: with the default recipe it walked where 1e-3 did not
+    (benchmarks/results/walking.md)."""
+    critic_lr: float = 3e-4
+    """Critic Adam learning rate (the paper: 1e-3, in `--preset paper`; 3e-4 by default, as the actor's)."""
     actor_l2: float = 1e-5
     """Actor L2 regularization factor lambda: adds lambda/2 * sum(W^2) over the weight matrices
     (not biases) to the actor loss, as MATLAB's L2RegularizationFactor (MathWorks: 1e-5)."""
@@ -343,11 +352,14 @@ class AgentConfig:
     critic_layer_norm: bool = False
     """Layer normalization before each ReLU of the critic (a common stabilizer of off-policy
     critics; the paper's critic has none)."""
-    mirror_batches: bool = False
+    mirror_batches: bool = True
     """Use the robot's left-right mirror symmetry: the second half of every minibatch is the
     mirror image of the first half (states, actions and next states mirrored, `task.mirror_obs`
-    and `task.mirror_action`; rewards are symmetric), so the critic and actor learn both sides
-    of every transition (batch_size must be even)."""
+    and `task.mirror_action`; the reward's part that changes sign in the mirror, r2's linear
+    v_y, is stored with each transition and flipped), so the critic and actor learn both sides
+    of every transition (batch_size must be even). On by default: without it the learner
+    settles into a split-stance skip with one foot always ahead (the paper's res1/res2); the
+    paper has no mirroring."""
     policy_delay: int = 2
     """TD3: critic updates per actor update; the target networks move with the actor (MathWorks'
     PolicyUpdateFrequency and TargetUpdateFrequency, 2). It must divide updates_per_step."""
@@ -442,7 +454,7 @@ class TrainConfig:
     end. 0: only at the end."""
     max_to_keep: int = 3
     """Checkpoints kept per run (older ones are deleted); the best one is kept apart in best/."""
-    eval_interval: int = 0
+    eval_interval: int = 100_000
     """Agent steps between evaluations inside training (at the next chunk boundary, and one at the
     end): deterministic episodes scored by `bipedjax.evaluation`, logged as eval/*, and the best
     score's checkpoint kept in <run dir>/best/. 0: no evaluation."""
@@ -517,10 +529,6 @@ class Config:
             part = getattr(self, f.name)
             if hasattr(part, "validate"):
                 part.validate()
-        if self.agent.mirror_batches:
-            odd = [t for t, scale in reward_scales(self.reward).items() if t in MIRROR_ODD_TERMS and scale != 0]
-            _check(not odd, f"agent.mirror_batches needs a mirror-symmetric reward, but reward {self.reward.name} "
-                            f"weighs {', '.join(odd)}, which changes sign in the mirror image")
         if self.agent.algo == "td3":
             # TD3's update scans groups of policy_delay critic updates and one actor update
             # (`bipedjax.td3`), so an iteration's updates come in whole groups.

@@ -14,8 +14,10 @@ them with the paper's gait rule (`bipedjax.gait`, its default thresholds). Metri
   eval/forward_speed   mean forward speed (distance / duration), m/s
   eval/lateral_drift   mean |y_end - y_start|, m
   eval/walk_fraction   share of the episodes classified res4 (two legs, straight, no fall)
-  eval/score           walk_fraction + 0.5 (1 - falls / episodes): what "best" maximizes; a
-                       walk counts twice as much as staying up
+  eval/score           walk_fraction + 0.5 (1 - falls / episodes) + 0.1 length / Tf: what
+                       "best" maximizes; a walk counts twice as much as staying up, and the
+                       length term orders the checkpoints that all fall (the first ones of
+                       every run) by how long they stay up
 
 evaluate.py draws its episodes from --seed 0 by default, other keys than these, so that a
 checkpoint chosen on these episodes is judged on fresh ones.
@@ -36,12 +38,12 @@ from bipedjax.learner import Learner
 from bipedjax.rollout import MjxRollout, Rollout
 
 
-def score(walk_fraction: float, fall_fraction: float) -> float:
+def score(walk_fraction: float, fall_fraction: float, length_fraction: float) -> float:
     """The best checkpoint's criterion (see the module docstring)."""
-    return float(walk_fraction + 0.5 * (1.0 - fall_fraction))
+    return float(walk_fraction + 0.5 * (1.0 - fall_fraction) + 0.1 * length_fraction)
 
 
-def rollout_metrics(r: Rollout, gait_cfg: GaitConfig) -> Dict[str, float]:
+def rollout_metrics(r: Rollout, gait_cfg: GaitConfig, episode_seconds: float) -> Dict[str, float]:
     """The eval/* metrics of recorded deterministic episodes."""
     s = episode_stats(r)
     labels = [g["class"] for g in classify_rollout(r, gait_cfg)]
@@ -55,7 +57,7 @@ def rollout_metrics(r: Rollout, gait_cfg: GaitConfig) -> Dict[str, float]:
         "eval/forward_speed": float(s["forward_speed"].mean()),
         "eval/lateral_drift": float(s["lateral_drift"].mean()),
         "eval/walk_fraction": walk_fraction,
-        "eval/score": score(walk_fraction, falls / r.num_episodes),
+        "eval/score": score(walk_fraction, falls / r.num_episodes, float(s["seconds"].mean()) / episode_seconds),
     }
 
 
@@ -67,6 +69,7 @@ class Evaluator:
         self.rollout = MjxRollout(BipedEnv(config, auto_reset=False), learner.policy)
         self.keys = jax.random.split(jax.random.PRNGKey(t.eval_seed), t.eval_episodes)
         self.gait_cfg = GaitConfig()
+        self.episode_seconds = config.env.episode_seconds
 
     def __call__(self, actor_params: Any) -> Dict[str, float]:
-        return rollout_metrics(self.rollout(actor_params, self.keys), self.gait_cfg)
+        return rollout_metrics(self.rollout(actor_params, self.keys), self.gait_cfg, self.episode_seconds)

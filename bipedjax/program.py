@@ -34,6 +34,7 @@ from bipedjax.env import BipedEnv, State
 from bipedjax.learner import Learner
 from bipedjax.noise import ActionNoise
 from bipedjax.replay import ReplayBuffer, ReplayState, Transition
+from bipedjax.rewards import MIRROR_ODD_TERMS, reward_scales
 from bipedjax.robot import ACTION_SIZE
 from bipedjax.task import OBS_SIZE, mirror_action, mirror_obs
 from bipedjax.td3 import TD3
@@ -88,8 +89,20 @@ class TrainFns(NamedTuple):
 
 
 def mirror_transition(t: Transition) -> Transition:
-    """The transitions of the robot's left-right mirror image (the rewards are symmetric)."""
-    return t.replace(obs=mirror_obs(t.obs), action=mirror_action(t.action), next_obs=mirror_obs(t.next_obs))
+    """The transitions of the robot's left-right mirror image: the reward's symmetric part is
+    unchanged, its odd part `reward_odd` (where stored) changes sign."""
+    t = t.replace(obs=mirror_obs(t.obs), action=mirror_action(t.action), next_obs=mirror_obs(t.next_obs))
+    if t.reward_odd is None:
+        return t
+    return t.replace(reward=t.reward - 2.0 * t.reward_odd, reward_odd=-t.reward_odd)
+
+
+def mirror_odd_scales(config: Config) -> Dict[str, float]:
+    """The reward's terms that change sign in the mirror image, with their scales, when the run
+    mirrors minibatches (empty otherwise: nothing extra is stored)."""
+    if not config.agent.mirror_batches:
+        return {}
+    return {t: s for t, s in reward_scales(config.reward).items() if t in MIRROR_ODD_TERMS and s != 0}
 
 
 def seed_keys(config: Config) -> jax.Array:
@@ -107,10 +120,11 @@ def make_train(config: Config, learner: Learner = None) -> TrainFns:
     obs_size, action_size = env.observation_size, env.action_size
     learner = learner if learner is not None else make_learner(config)
     noise = ActionNoise(config.exploration, env.dt, action_size)
+    odd_scales = mirror_odd_scales(config)
     example = Transition(
         obs=jnp.zeros(obs_size, jnp.float32), action=jnp.zeros(action_size, jnp.float32),
         reward=jnp.zeros((), jnp.float32), next_obs=jnp.zeros(obs_size, jnp.float32),
-        done=jnp.zeros((), jnp.float32))
+        done=jnp.zeros((), jnp.float32), reward_odd=jnp.zeros((), jnp.float32) if odd_scales else None)
     buffer = ReplayBuffer(cfg_t.replay_capacity, example)
     warmup = min(cfg_t.warmup_steps, cfg_t.replay_capacity)
     batch_size = config.agent.batch_size
@@ -162,8 +176,11 @@ def make_train(config: Config, learner: Learner = None) -> TrainFns:
         episode_q0 = jnp.where(first, q_now, ts.episode_q0)
 
         next_state = step_envs(env_state, action)
+        # The env's metrics hold every reward term unscaled (0 for an env whose physics blew up).
+        reward_odd = (sum(s * next_state.metrics[f"reward/{t}"] for t, s in odd_scales.items()).astype(jnp.float32)
+                      if odd_scales else None)
         transition = Transition(obs=obs, action=action, reward=next_state.reward,
-                                next_obs=next_state.info["final_obs"], done=next_state.done)
+                                next_obs=next_state.info["final_obs"], done=next_state.done, reward_odd=reward_odd)
         replay = buffer.insert(ts.replay, transition)
         if cfg_t.updates_per_step > 0:
             agent, update_metrics = jax.lax.cond(learning, learn, skip_learning, ts.agent, replay, key_learn)

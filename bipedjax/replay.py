@@ -16,6 +16,8 @@ bootstrapped (the target uses gamma Q'(next_obs)) and a fall is not.
 
 from __future__ import annotations
 
+from typing import Optional
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -31,6 +33,9 @@ class Transition:
     reward: jax.Array  # (...)
     next_obs: jax.Array  # (..., obs_dim) info["final_obs"]
     done: jax.Array  # (...) 1.0 for a termination (not for a time-limit truncation)
+    # The part of `reward` that changes sign in the left-right mirror image, stored only when the
+    # run mirrors minibatches with a reward that has one (r2's linear v_y); None (no leaf) otherwise.
+    reward_odd: Optional[jax.Array] = None  # (...)
 
 
 @struct.dataclass

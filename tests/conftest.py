@@ -24,8 +24,9 @@ class BatchedEnv:
 
 @pytest.fixture(scope="session")
 def short_env() -> BatchedEnv:
-    """Default physics and noise, 10-step (0.25 s) episodes."""
-    return BatchedEnv(BipedEnv(Config(env=EnvConfig(episode_seconds=0.25))))
+    """Default physics and noise, 10-step (0.25 s) episodes, the fixed start pose (no initial
+    joint noise: the tests below check that pose)."""
+    return BatchedEnv(BipedEnv(Config(env=EnvConfig(episode_seconds=0.25, init_joint_noise=0.0))))
 
 
 def with_fields(config, **paths):

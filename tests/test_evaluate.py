@@ -15,7 +15,7 @@ ROOT = Path(__file__).resolve().parent.parent
 TRAIN_ARGS = ["--num-envs", "4", "--total-steps", "160", "--warmup-steps", "80", "--chunk-iterations", "20",
               "--env.episode-seconds", "0.5", "--batch-size", "16", "--replay-capacity", "1000",
               "--actor-hidden", "32", "32", "--critic-hidden", "32", "32", "--log-interval", "80",
-              "--checkpoint-interval", "0", "--no-progress", "--no-tensorboard"]
+              "--checkpoint-interval", "0", "--eval-interval", "0", "--no-progress", "--no-tensorboard"]
 FIGURES = ("fig05_training_reward.png", "fig06_reward_q0.png", "fig07_joint_torques.png", "fig08_torque_energy.png",
            "fig09_translations.png", "fig13_orientation.png", "gait_contacts.png", "fig11_reward_by_gait.png")
 REQUIRED = ("episode_reward", "episodes", "falls", "forward_distance_mean", "forward_speed_mean",

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from bipedjax import BipedEnv
-from bipedjax.config import Config, RandomizeConfig
+from bipedjax.config import Config, EnvConfig, RandomizeConfig
 
 STEPS = 40  # 1 s of control at Ts = 25 ms, 200 physics steps
 POSITION_TOL = 1e-3  # m, torso position
@@ -23,7 +23,8 @@ def balance_actions(qpos, qvel, q_target, rng, noise):
 
 @pytest.fixture(scope="module")
 def nominal_env():
-    env = BipedEnv(Config(randomize=RandomizeConfig(enabled=False)), auto_reset=False)
+    # The nominal standing pose (no initial joint noise): both feet flat, a well-posed start to compare.
+    env = BipedEnv(Config(env=EnvConfig(init_joint_noise=0.0), randomize=RandomizeConfig(enabled=False)), auto_reset=False)
     return env, jax.jit(env.step)
 
 

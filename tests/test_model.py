@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from bipedjax import BipedEnv
-from bipedjax.config import Config
+from bipedjax.config import Config, EnvConfig
 from bipedjax.robot import JOINT_NAMES, load_model
 
 
@@ -33,8 +33,9 @@ def test_structure(model):
 
 
 def test_initial_pose_stands_on_the_floor(model):
-    env = BipedEnv()
     import jax
+
+    env = BipedEnv(Config(env=EnvConfig(init_joint_noise=0.0)))  # the fixed pose itself
 
     state = env.reset(jax.random.PRNGKey(0))
     data = mujoco.MjData(model)

@@ -24,8 +24,10 @@ def test_actor_shape_range_and_batching():
     np.testing.assert_allclose(actor.apply(params, obs[2]), batch[2], rtol=1e-5, atol=1e-6)
 
 
-def test_default_structure_is_the_mathworks_one():
-    actor, critic = make_networks(AgentConfig(), ACT)
+def test_paper_structure_is_the_mathworks_one():
+    from bipedjax.config import preset
+
+    actor, critic = make_networks(preset("paper").agent, ACT)
     a = _params(actor, jnp.zeros((1, OBS)))
     assert [a[k]["kernel"].shape for k in ("hidden_0", "hidden_1", "out")] == [(OBS, 400), (400, 300), (300, ACT)]
     c = _params(critic, jnp.zeros((1, OBS)), jnp.zeros((1, ACT)))
@@ -36,7 +38,7 @@ def test_default_structure_is_the_mathworks_one():
 
 
 def test_initialization_ranges():
-    cfg = AgentConfig(actor_final_init=3e-3, critic_final_init=5e-3)
+    cfg = AgentConfig(actor_hidden=(400, 300), critic_hidden=(400, 300), actor_final_init=3e-3, critic_final_init=5e-3)
     actor, critic = make_networks(cfg, ACT)
     a = _params(actor, jnp.zeros((1, OBS)))
     c = _params(critic, jnp.zeros((1, OBS)), jnp.zeros((1, ACT)))

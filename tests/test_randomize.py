@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from bipedjax import BipedEnv
-from bipedjax.config import Config, ConfigError, RandomizeConfig
+from bipedjax.config import Config, ConfigError, EnvConfig, RandomizeConfig
 from bipedjax.randomize import KINDS, PhysicsParams, initial_torso_height, model_fields, sample_params
 
 ALL_ON = RandomizeConfig(**{kind: True for kind in KINDS})
@@ -56,7 +56,7 @@ def test_parameters_change_at_every_reset(short_env):
 
 
 def test_model_fields_scale_the_physics():
-    env = BipedEnv()
+    env = BipedEnv(Config(env=EnvConfig(init_joint_noise=0.0)))  # the pose without the joint noise
     n = env.task.nominal
     p = PhysicsParams.nominal().replace(friction=jnp.float32(0.5), contact_stiffness=jnp.float32(1.2),
                                         contact_damping=jnp.float32(0.8), thigh_length=jnp.float32(1.2),

@@ -13,6 +13,7 @@ N = 256
 
 
 def _task(**env):
+    env.setdefault("init_joint_noise", 0.0)  # the stance itself, without the default joint noise
     return Task(Config(env=EnvConfig(**env)).validate())
 
 
@@ -72,7 +73,7 @@ def test_half_the_episodes_start_from_the_nominal_pose_at_rest():
 
 
 def test_randomized_stance_follows_the_sampled_leg_lengths():
-    cfg = Config(env=EnvConfig(reset_randomize=1.0),
+    cfg = Config(env=EnvConfig(reset_randomize=1.0, init_joint_noise=0.0),
                  randomize=RandomizeConfig(leg_length=True, foot_size=True, torso_size=True)).validate()
     task = Task(cfg)
     ep = _draws(task, n=32)
@@ -99,11 +100,19 @@ def _mirror_state(qpos, qvel):
     return qpos, qvel
 
 
-def test_mirror_maps_match_the_mirrored_physics():
+@pytest.mark.parametrize("reward", ["r1", "r2", "r3"])
+def test_mirror_maps_match_the_mirrored_physics(reward):
+    """The mirrored transition (obs, action, and for r2 the reward's odd part) is what the
+    mirrored physics does."""
+    from bipedjax.config import RewardConfig
     from bipedjax.gym import BipedGymEnv
+    from bipedjax.program import mirror_odd_scales, mirror_transition
+    from bipedjax.replay import Transition
     from bipedjax.task import mirror_action, mirror_obs
 
-    config = Config(env=EnvConfig(reset_randomize=1.0)).validate()
+    config = Config(env=EnvConfig(reset_randomize=1.0), reward=RewardConfig(name=reward)).validate()
+    odd_scales = mirror_odd_scales(config)
+    assert bool(odd_scales) == (reward == "r2")
     a, b = BipedGymEnv(config), BipedGymEnv(config)
     rng = np.random.default_rng(0)
     key = jax.random.PRNGKey(5)
@@ -113,12 +122,18 @@ def test_mirror_maps_match_the_mirrored_physics():
         a.step(rng.uniform(-0.5, 0.5, 6).astype(np.float32))
     obs_b = b.set_state(*_mirror_state(a.data.qpos, a.data.qvel), prev_action=mirror_action(a._prev_action), z0=a._z0)
     np.testing.assert_allclose(obs_b, mirror_obs(a._obs), atol=1e-6)
+    obs_prev = a._obs
     for _ in range(20):
         action = rng.uniform(-1, 1, 6).astype(np.float32)
-        obs_a, reward_a, *_ = a.step(action)
+        obs_a, reward_a, _, _, info_a = a.step(action)
         obs_b, reward_b, *_ = b.step(np.asarray(mirror_action(action)))
         np.testing.assert_allclose(obs_b, mirror_obs(obs_a), atol=1e-4)
-        assert reward_b == pytest.approx(reward_a, abs=1e-5)
+        odd = sum(scale * info_a[f"reward/{t}"] for t, scale in odd_scales.items()) if odd_scales else None
+        mirrored = mirror_transition(Transition(obs=obs_prev, action=action, reward=np.float32(reward_a),
+                                                next_obs=obs_a, done=np.float32(0), reward_odd=odd))
+        assert float(mirrored.reward) == pytest.approx(reward_b, abs=1e-5)
+        np.testing.assert_allclose(mirrored.next_obs, obs_b, atol=1e-4)
+        obs_prev = obs_a
     assert np.abs(obs_a[0]) > 1e-4  # the trajectory did leave the symmetry plane
     a.close()
     b.close()
@@ -147,3 +162,13 @@ def test_touchdowns_are_seen_and_paid_by_their_step_length():
             break
     env.close()
     assert touchdowns >= 3  # random torques make the feet leave and touch the ground
+
+
+def test_initial_joint_noise_perturbs_the_stance_within_its_bound():
+    a = _task().hip_angle
+    stance = np.tile([a, -2 * a, a], 2)
+    exact = np.asarray(_draws(_task()).qpos)[:, 7:13]
+    np.testing.assert_allclose(exact, np.tile(stance, (N, 1)), atol=1e-6)
+    noisy = np.asarray(_draws(_task(init_joint_noise=0.15)).qpos)[:, 7:13] - stance
+    assert np.abs(noisy).max() <= 0.15 + 1e-6 and np.abs(noisy).max() > 0.14  # uniform over the whole range
+    assert np.abs(noisy.mean(axis=0)).max() < 0.02 and noisy.std(axis=0).min() > 0.07  # centred, U(+-0.15) per episode

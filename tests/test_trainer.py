@@ -152,3 +152,21 @@ def test_evaluation_inside_training_keeps_the_best_checkpoint(tmp_path):
     assert evaluate.main([str(tmp_path), *args, "--step", "latest", "--out", str(tmp_path / "l")]) == 0
     report = json.loads((tmp_path / "l" / "report.json").read_text())
     assert (report["checkpoint_which"], report["checkpoint_step"]) == ("latest", 3 * CHUNK_STEPS)
+
+
+def test_mirrored_batches_with_r2_store_the_reward_odd_part(first_run, tmp_path):
+    """r2's k2 v_y changes sign in the mirror image: the replay keeps that part of each reward
+    (-k2 v_y of the step's end state), and a mirror-symmetric reward stores nothing extra."""
+    from bipedjax.program import make_train
+    from bipedjax.task import OBS_NAMES
+
+    config, result = first_run
+    assert config.agent.mirror_batches and result.state.replay.data.reward_odd is None  # r1: symmetric
+    config = replace_path(tiny_config(tmp_path, num_seeds=1), "reward.name", "r2")
+    fns = make_train(config)
+    state, _ = fns.chunk(fns.init(seed_keys(config)))
+    data = jax.tree.map(lambda x: np.asarray(x[0]), state.replay.data)
+    filled = int(state.replay.size[0])
+    lateral_velocity = data.next_obs[:filled, OBS_NAMES.index("vy")]
+    np.testing.assert_allclose(data.reward_odd[:filled], -config.reward.k2 * lateral_velocity, rtol=1e-4, atol=1e-6)
+    assert np.abs(data.reward_odd[:filled]).max() > 0
