@@ -128,6 +128,22 @@ def write_json(path: str | os.PathLike, payload: Mapping) -> None:
     path.write_text(json.dumps(payload, indent=2, sort_keys=False) + "\n")
 
 
+def random_transitions(rows: int, seed: int = 0):
+    """`rows` random transitions of the biped's shapes (a stand-in replay for timing updates)."""
+    import jax
+    import jax.numpy as jnp
+
+    from bipedjax.replay import Transition
+    from bipedjax.robot import ACTION_SIZE
+    from bipedjax.task import OBS_SIZE
+
+    k = jax.random.split(jax.random.PRNGKey(seed), 4)
+    return Transition(obs=jax.random.normal(k[0], (rows, OBS_SIZE)),
+                      action=jax.random.uniform(k[1], (rows, ACTION_SIZE), minval=-1.0, maxval=1.0),
+                      reward=jax.random.normal(k[2], (rows,)), next_obs=jax.random.normal(k[3], (rows, OBS_SIZE)),
+                      done=jnp.zeros((rows,)))
+
+
 def markdown_table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
     """A GitHub Markdown table; floats are printed with thousands separators or 2-3 digits."""
 

@@ -42,7 +42,6 @@ import jax.numpy as jnp  # noqa: E402
 from bipedjax import program  # noqa: E402
 from bipedjax.config import Config, replace_path  # noqa: E402
 from bipedjax.learner import scan_updates  # noqa: E402
-from bipedjax.replay import Transition  # noqa: E402
 from bipedjax.robot import ACTION_SIZE  # noqa: E402
 from bipedjax.task import OBS_SIZE  # noqa: E402
 from bipedjax.td3 import TD3  # noqa: E402
@@ -75,15 +74,10 @@ def _update_only(learner, cfg: Config):
     """A jitted `learn` alone, as many updates as a timed chunk learns: (state, key) -> state, over
     the seed axis, no env step."""
     n, batch = cfg.train.updates_per_step * cfg.train.chunk_iterations, cfg.agent.batch_size
-    k = jax.random.split(jax.random.PRNGKey(0), 4)
-    rows = UPDATE_REPLAY_ROWS
-    data = Transition(obs=jax.random.normal(k[0], (rows, OBS_SIZE)),
-                      action=jax.random.uniform(k[1], (rows, ACTION_SIZE), minval=-1.0, maxval=1.0),
-                      reward=jax.random.normal(k[2], (rows,)), next_obs=jax.random.normal(k[3], (rows, OBS_SIZE)),
-                      done=jnp.zeros((rows,)))
+    data = common.random_transitions(UPDATE_REPLAY_ROWS)
 
     def sample(key):
-        idx = jax.random.randint(key, (batch,), 0, rows)
+        idx = jax.random.randint(key, (batch,), 0, UPDATE_REPLAY_ROWS)
         return jax.tree.map(lambda a: jnp.take(a, idx, axis=0), data)
 
     def learn(state, key):

@@ -49,7 +49,7 @@ def _timed(fn, repeats: int):
 def worker(devices: int, repeats: int, env_sizes: List[int]) -> Dict[str, Any]:
     """Runs in a subprocess whose XLA_FLAGS give it `devices` host devices."""
     sys.path.insert(0, HERE)
-    import common  # noqa: F401  (imports bipedjax quietly before mujoco.mjx)
+    import common  # (imports bipedjax quietly before mujoco.mjx)
 
     import jax
     import jax.numpy as jnp
@@ -60,7 +60,7 @@ def worker(devices: int, repeats: int, env_sizes: List[int]) -> Dict[str, Any]:
     from bipedjax.config import Config
     from bipedjax.ddpg import DDPG
     from bipedjax.env import BipedEnv
-    from bipedjax.replay import Transition
+    from bipedjax.learner import gradient_step
     from bipedjax.robot import ACTION_SIZE
     from bipedjax.task import OBS_SIZE
 
@@ -84,29 +84,15 @@ def worker(devices: int, repeats: int, env_sizes: List[int]) -> Dict[str, Any]:
         out["env"].append({"num_envs": n, "agent_sps": ENV_STEPS * n / wall, "cores_busy": busy})
 
     learner = DDPG(config.agent, OBS_SIZE, ACTION_SIZE)
-
-    def averaged_step(loss_fn, optimizer):
-        # gradient_step with the gradients averaged over the mesh before the optimizer.
-        value_and_grad = jax.value_and_grad(loss_fn, has_aux=True)
-
-        def step(params, opt_state, *args):
-            (_, aux), grads = value_and_grad(params, *args)
-            grads = jax.lax.pmean(grads, "d")
-            updates, opt_state = optimizer.update(grads, opt_state, params)
-            return optax.apply_updates(params, updates), opt_state, aux
-
-        return step
-
-    learner.critic_step = averaged_step(learner.critic_loss, learner.critic_opt)
-    learner.actor_step = averaged_step(learner.actor_loss, learner.actor_opt)
+    # The learner's own gradient step, its optimizers preceded by a gradient average over the mesh.
+    average = optax.stateless(lambda grads, params=None: jax.lax.pmean(grads, "d"))
+    learner.critic_opt = optax.chain(average, learner.critic_opt)
+    learner.actor_opt = optax.chain(average, learner.actor_opt)
+    learner.critic_step = gradient_step(learner.critic_loss, learner.critic_opt)
+    learner.actor_step = gradient_step(learner.actor_loss, learner.actor_opt)
     agent = learner.init(jax.random.PRNGKey(0))
     b = config.agent.batch_size
-    k = jax.random.split(jax.random.PRNGKey(1), 4)
-    batch = Transition(obs=jax.random.normal(k[0], (b, OBS_SIZE)),
-                       action=jax.random.uniform(k[1], (b, ACTION_SIZE), minval=-1.0, maxval=1.0),
-                       reward=jax.random.normal(k[2], (b,)), next_obs=jax.random.normal(k[3], (b, OBS_SIZE)),
-                       done=jnp.zeros((b,)))
-    batch = jax.device_put(batch, NamedSharding(mesh, P("d")))
+    batch = jax.device_put(common.random_transitions(b, seed=1), NamedSharding(mesh, P("d")))
 
     def updates(state, batch):
         return jax.lax.scan(lambda s, _: learner.update(s, batch, jax.random.PRNGKey(0)), state, None, length=UPDATES)
@@ -165,8 +151,7 @@ def main(argv=None) -> int:
     sys.path.insert(0, HERE)
     import common
 
-    with open(args.json, "w") as f:
-        json.dump({**result, "machine": common.machine_info(), "versions": common.versions()}, f, indent=2)
+    common.write_json(args.json, {**result, "machine": common.machine_info(), "versions": common.versions()})
     return 0
 
 
