@@ -15,7 +15,8 @@ the env, reward and parameter-noise options are nested (--env.episode-seconds, -
 --randomize.friction-std, ...). --reward NAME is short for --reward.name NAME, and the dotted
 names of the flat options work too (--train.num-envs = --num-envs). --preset paper starts from the
 paper's settings (DDPG of its Table 1, r3, the MathWorks example's options and reset) instead of
-the defaults; other flags still apply on top.
+the defaults (`bipedjax.presets`); other flags still apply on top. --algo ddpg|td3|td3c51 picks
+the learner; each learner's own options (--policy-delay, --num-atoms, ...) are flat like the rest.
 --total-steps counts agent steps summed over all envs. With --resume DIR the saved run's config
 is the default for every option; only total_steps, the log, checkpoint and evaluation settings,
 max_to_keep, progress, tensorboard and save_replay may differ (a change of --algo or of any
@@ -33,8 +34,9 @@ from typing import List, Optional
 
 ALIASES = {"--reward": "--reward.name"}
 """Flat names for nested options."""
-FLAT_GROUPS = ("train", "agent", "exploration")
-"""Config groups whose options are flat; their dotted names (--train.num-envs) are accepted too."""
+FLAT_GROUPS = ("train", "agent", "exploration", "algos")
+"""Config groups whose options are flat; their dotted names (--train.num-envs, --algos.td3.policy-delay)
+are accepted too."""
 
 
 class UsageError(Exception):
@@ -48,6 +50,8 @@ def _expand_aliases(argv: List[str]) -> List[str]:
         for group in FLAT_GROUPS:
             if name.startswith(f"--{group}."):
                 name = "--" + name[len(group) + 3:]
+                if group == "algos":  # --algos.<learner>.<option>: the options are flat across learners
+                    name = "--" + name[2:].partition(".")[2]
         name = ALIASES.get(name, name)
         out.append(name + eq + value if arg.startswith("--") else arg)
     return out
@@ -102,7 +106,9 @@ def parse_config(argv: List[str]):
     import tyro
 
     from bipedjax.checkpoint import load_config
-    from bipedjax.config import PRESETS, Config, preset, replace_path
+    from bipedjax.config import Config
+    from bipedjax.config_io import replace_path
+    from bipedjax.presets import PRESETS, preset
 
     argv = _expand_aliases(argv)
     preset_name = _flag_value(argv, "--preset")

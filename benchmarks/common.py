@@ -1,4 +1,10 @@
-"""Shared pieces of the benchmarks: timing, machine and version records, table formatting.
+"""Shared pieces of the benchmarks: the benchmark config, compile and call timing, machine and
+version records, table formatting.
+
+  bench_config(settings, base)   every benchmark's Config: the defaults (or `base`) with dotted
+                                 paths set, validated; QUICK_TRAINING: the --quick training run's
+  compile_timed(jitted, *args)   -> Compiled(program, seconds): one timed trace + lower + compile
+  time_interleaved(thunks, n)    wall seconds per call of each thunk, in interleaved rounds
 
 Every figure is a median of >= 3 timed repeats taken after a warm-up call (which pays the
 compile), each repeat ending in `jax.block_until_ready`. Lines that are compared with each other
@@ -19,7 +25,7 @@ import sys
 import time
 from importlib import metadata
 from pathlib import Path
-from typing import Callable, Dict, List, Mapping, Sequence
+from typing import Any, Callable, Dict, List, Mapping, NamedTuple, Optional, Sequence
 
 import psutil
 
@@ -31,14 +37,80 @@ with contextlib.redirect_stdout(io.StringIO()):
 
 import jax  # noqa: E402  (after bipedjax: see above)
 
+from bipedjax.config import Config  # noqa: E402
+from bipedjax.config_io import replace_path  # noqa: E402
+
 QUICK_NUM_ENVS = (16,)
 """--quick batch sizes (env_sps.py, train_sps.py, run.py): one small batch, the same in every part
 of `run.py --quick`, so that its parts run each other's compiled programs instead of compiling
-their own (the training part times the physics part's env program, our DDPG peer trains on the
-training part's program, the memory part's train.py loads it from the compilation cache)."""
+their own (the training part times the physics part's env program, our learner's peer entry
+trains on the training part's program, the memory part's train.py loads it from the compilation
+cache)."""
 QUICK_STEPS_PER_CALL = 4
 """--quick agent steps per timed call: the physics part's scan of env steps and the training
 part's chunk iterations, equal for the same reason."""
+QUICK_REPLAY_CAPACITY = 4096
+"""--quick replay capacity (train_sps.py, learner_sps.py, peers.py, run.py's memory part)."""
+QUICK_TRAINING: Dict[str, Any] = {
+    "train.num_envs": QUICK_NUM_ENVS[0],
+    "train.chunk_iterations": QUICK_STEPS_PER_CALL,
+    "train.warmup_steps": 0,
+    "train.replay_capacity": QUICK_REPLAY_CAPACITY,
+}
+"""The --quick training run, as `bench_config` settings: one small batch, short chunks, no warm-up
+(every timed iteration learns), a small buffer. train_sps.py --quick, learner_sps.py --quick and
+peers.py --quick train at it, and run.py --quick's memory part passes the same settings to
+train.py (`train_args`), so that its child runs (and loads from the compilation cache) the very
+program the training part compiled."""
+
+
+# ---------------------------------------------------------------------------------------------
+# The benchmark config
+# ---------------------------------------------------------------------------------------------
+def bench_config(settings: Mapping[str, Any] = (), base: Optional[Config] = None) -> Config:
+    """The benchmarks' one config builder: `base` (default `Config()`, the package's defaults:
+    TD3 today) with each dotted path of `settings` set (`{"train.num_envs": 256, ...}`; a None
+    value leaves that field as it is, a list becomes a tuple), validated.
+
+    Every benchmark builds its configs here, so that a benchmark runs the defaults but for what
+    it names."""
+    cfg = Config() if base is None else base
+    for path, value in dict(settings).items():
+        if value is not None:
+            cfg = replace_path(cfg, path, tuple(value) if isinstance(value, list) else value)
+    return cfg.validate()
+
+
+def train_args(settings: Mapping[str, Any]) -> List[str]:
+    """`bench_config` settings as train.py flags (`{"train.num_envs": 16}` -> `--train.num-envs 16`)."""
+    out: List[str] = []
+    for path, value in settings.items():
+        if value is not None:
+            out += [f"--{path.replace('_', '-')}", str(value)]
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Timing
+# ---------------------------------------------------------------------------------------------
+class Compiled(NamedTuple):
+    """A compiled program and the seconds its trace, lowering and compile took."""
+
+    program: Any  # jax.stages.Compiled: call it with arguments shaped like the ones it was built for
+    seconds: float
+
+
+def compile_timed(jitted, *args) -> Compiled:
+    """Trace, lower and compile `jitted` (a `jax.jit` function) for these arguments, timed.
+
+    The benchmarks' one compile timer: every compile second they report comes from here. A fresh
+    `jax.jit` object always traces and compiles anew (JAX's in-memory caches are keyed on the jit
+    object); a persistent compilation cache, when one is configured (`jax_compilation_cache_dir`,
+    recorded in env_sps.settings), shortens it.
+    """
+    start = time.perf_counter()
+    program = jitted.lower(*args).compile()
+    return Compiled(program, time.perf_counter() - start)
 
 
 def time_interleaved(fns: Mapping[str, Callable[[], object]], repeats: int, warmup: int = 1) -> Dict[str, List[float]]:

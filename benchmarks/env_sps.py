@@ -29,8 +29,7 @@ import argparse
 import dataclasses
 import os
 import sys
-import time
-from typing import Callable, Dict, List, Optional, Sequence
+from typing import Callable, Dict, List, NamedTuple, Optional, Sequence
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
@@ -43,7 +42,6 @@ import numpy as np  # noqa: E402
 from mujoco import mjx, rollout  # noqa: E402
 
 import bipedjax  # noqa: E402
-from bipedjax.config import Config, replace_path  # noqa: E402
 from bipedjax.randomize import apply_params  # noqa: E402
 from bipedjax.robot import ACTION_SIZE  # noqa: E402
 
@@ -98,18 +96,6 @@ def make_env_chunk(env: bipedjax.BipedEnv):
         return jax.lax.scan(lambda s, u: (step(s, u), None), state, actions)[0]
 
     return jax.jit(chunk)
-
-
-def compile_timed(jitted, *args):
-    """(compiled, seconds): trace, lower and compile `jitted` for these arguments, timed.
-
-    A fresh `jax.jit` object always traces and compiles anew (JAX's in-memory caches are keyed
-    on the jit object); a persistent compilation cache, when one is configured
-    (`jax_compilation_cache_dir`), would shorten it and is recorded in the settings.
-    """
-    start = time.perf_counter()
-    compiled = jitted.lower(*args).compile()
-    return compiled, time.perf_counter() - start
 
 
 # ---------------------------------------------------------------------------------------------
@@ -206,6 +192,24 @@ class CStepLoop:
 # ---------------------------------------------------------------------------------------------
 # The measurement
 # ---------------------------------------------------------------------------------------------
+class EnvProgram(NamedTuple):
+    """The env line's compiled program and the arguments it was timed on, for a caller that
+    times the same program again (run.py --quick's training part)."""
+
+    program: object  # jax.stages.Compiled: (states, actions) -> states
+    states: object  # the batch of standing env states
+    actions: jax.Array  # (steps_per_call, num_envs, 6)
+    compile_s: float
+
+
+class Batch(NamedTuple):
+    """What `measure_batch` returns: the row of figures (JSON data) and the env line's program
+    (None without the env line)."""
+
+    row: Dict[str, object]
+    env_program: Optional[EnvProgram]
+
+
 @dataclasses.dataclass
 class Lines:
     """Which lines to time."""
@@ -217,11 +221,9 @@ class Lines:
 
 
 def measure_batch(env: bipedjax.BipedEnv, num_envs: int, steps_per_call: int, repeats: int,
-                  lines: Lines = Lines(), nthread: Optional[int] = None, seed: int = 0,
-                  keep: Optional[Dict[str, object]] = None) -> Dict[str, object]:
-    """One row: physics and agent steps/s of each line at this batch, timed interleaved.
-    `keep`, when given, receives the env line's compiled program and its arguments (`program`,
-    `states`, `actions`), for a caller that times the same program again."""
+                  lines: Lines = Lines(), nthread: Optional[int] = None, seed: int = 0) -> Batch:
+    """One row: physics and agent steps/s of each line at this batch, timed interleaved, with
+    each line's raw seconds per timed call (`<line>_seconds`); and the env line's program."""
     substeps = env.config.env.substeps
     states = standing_states(env, num_envs, seed)
     actions = random_actions(num_envs, steps_per_call, seed + 1)
@@ -230,18 +232,18 @@ def measure_batch(env: bipedjax.BipedEnv, num_envs: int, steps_per_call: int, re
     physics_steps: Dict[str, int] = {}
     mjx_steps = num_envs * steps_per_call * substeps
     closers = []
+    env_program = None
 
     if lines.bare_mjx:
-        bare_c, row["bare_mjx_compile_s"] = compile_timed(make_bare_chunk(env.mjx_model, substeps),
-                                                          states.pipeline_state, actions)
+        bare_c, row["bare_mjx_compile_s"] = common.compile_timed(make_bare_chunk(env.mjx_model, substeps),
+                                                                 states.pipeline_state, actions)
         thunks["bare_mjx"] = lambda: bare_c(states.pipeline_state, actions)
         physics_steps["bare_mjx"] = mjx_steps
     if lines.env:
-        env_c, row["env_compile_s"] = compile_timed(make_env_chunk(env), states, actions)
+        env_c, row["env_compile_s"] = common.compile_timed(make_env_chunk(env), states, actions)
         thunks["env"] = lambda: env_c(states, actions)
         physics_steps["env"] = mjx_steps
-        if keep is not None:
-            keep.update(program=env_c, states=states, actions=actions, compile_s=row["env_compile_s"])
+        env_program = EnvProgram(env_c, states, actions, row["env_compile_s"])
     qpos = np.asarray(states.pipeline_state.qpos, np.float64)
     actions_np = np.asarray(actions)
     if lines.mujoco_c:
@@ -280,7 +282,7 @@ def measure_batch(env: bipedjax.BipedEnv, num_envs: int, steps_per_call: int, re
         for name in ("bare_mjx", "env", "mj_step"):
             if name in seconds:
                 row[f"{_key(name)}_over_mujoco_c"] = row[f"{_key(name)}_physics_sps"] / row["mujoco_c_physics_sps"]
-    return row
+    return Batch(row, env_program)
 
 
 def _key(line: str) -> str:
@@ -326,8 +328,7 @@ def profile_env(env: bipedjax.BipedEnv, num_envs: int, steps_per_call: int, repe
     substeps = env.config.env.substeps
     states = standing_states(env, num_envs, seed)
     actions = random_actions(num_envs, steps_per_call, seed + 1)
-    quiet_cfg = replace_path(env.config, "randomize.enabled", False)
-    env_quiet = bipedjax.BipedEnv(quiet_cfg)
+    env_quiet = bipedjax.BipedEnv(common.bench_config({"randomize.enabled": False}, base=env.config))
     states_quiet = standing_states(env_quiet, num_envs, seed)
     programs = {
         "bare_mjx": (make_bare_chunk(env.mjx_model, substeps), (states.pipeline_state, actions)),
@@ -340,9 +341,8 @@ def profile_env(env: bipedjax.BipedEnv, num_envs: int, steps_per_call: int, repe
     }
     compiled, costs = {}, {}
     for name, (fn, args) in programs.items():
-        start = time.perf_counter()
-        compiled[name] = fn.lower(*args).compile()
-        costs[name] = {"compile_s": time.perf_counter() - start, **_cost(compiled[name])}
+        compiled[name], compile_s = common.compile_timed(fn, *args)
+        costs[name] = {"compile_s": compile_s, **_cost(compiled[name])}
     thunks = {name: (lambda c=compiled[name], a=args: c(*a)) for name, (_, args) in programs.items()}
     seconds = common.time_interleaved(thunks, repeats)
     base = common.median(seconds["bare_mjx"])
@@ -478,20 +478,15 @@ def main(argv: Optional[Sequence[str]] = None) -> Dict[str, object]:
     num_envs = args.num_envs or (common.QUICK_NUM_ENVS if args.quick else DEFAULT_NUM_ENVS)
     steps = args.steps_per_call or (common.QUICK_STEPS_PER_CALL if args.quick else 8)
     repeats = args.repeats or (3 if args.quick else 5)
-    cfg = Config()
-    if args.solver_iterations is not None:
-        cfg = replace_path(cfg, "env.solver_iterations", args.solver_iterations)
-    if args.ls_iterations is not None:
-        cfg = replace_path(cfg, "env.solver_ls_iterations", args.ls_iterations)
-    if args.model is not None:
-        cfg = replace_path(cfg, "env.model_path", os.path.abspath(args.model))
-    env = bipedjax.BipedEnv(cfg)
+    env = bipedjax.BipedEnv(common.bench_config({
+        "env.solver_iterations": args.solver_iterations, "env.solver_ls_iterations": args.ls_iterations,
+        "env.model_path": os.path.abspath(args.model) if args.model is not None else None}))
 
     machine = common.machine_info()
     rows = []
     for n in num_envs:
         common.log(f"[env_sps] num_envs {n} ...")
-        rows.append(measure_batch(env, n, steps, repeats, nthread=args.threads, seed=args.seed))
+        rows.append(measure_batch(env, n, steps, repeats, nthread=args.threads, seed=args.seed).row)
         common.log(f"[env_sps]   bare {rows[-1]['bare_mjx_physics_sps']:,.0f}  env {rows[-1]['env_physics_sps']:,.0f}"
                    f"  C {rows[-1]['mujoco_c_physics_sps']:,.0f} physics steps/s")
     result = {"machine": machine, "versions": common.versions(), "settings": settings(env, steps, repeats),

@@ -1,5 +1,5 @@
-"""TD3 beside DDPG: what an update and a training iteration cost, at the same batch and networks,
-in one run.
+"""TD3 (the default learner) beside DDPG: what an update and a training iteration cost, at the
+same batch and networks, in one run.
 
     python benchmarks/learner_sps.py                          # 400-300 and 256-256 nets, 1 and 2 seeds
     python benchmarks/learner_sps.py --quick --json /tmp/learner_sps.json
@@ -14,7 +14,8 @@ learns `updates_per_step` updates of the default minibatch):
               update count, which under the seed vmap (a batched count) becomes a select that
               computes the actor update at every critic update; the baseline that shows the
               grouped scan makes the delay real
-They are compiled first, then timed in interleaved rounds after a warm-up call, each call ended by
+They are compiled first (`compile_s`: the chunk's, `update_compile_s`: the update-only
+program's, both by `common.compile_timed`), then timed in interleaved rounds after a warm-up call, each call ended by
 block_until_ready; figures are medians of `--repeats` rounds. Reported per line: agent steps/s,
 updates/s (critic updates for TD3) and the cost of one iteration relative to DDPG's in the same
 run. The same three learners are also timed alone (`learn`: updates_per_step updates on
@@ -29,7 +30,6 @@ import argparse
 import json
 import os
 import sys
-import time
 from typing import Any, Dict, List, Sequence
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -40,14 +40,13 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
 from bipedjax import program  # noqa: E402
-from bipedjax.config import Config, replace_path  # noqa: E402
+from bipedjax.config import Config  # noqa: E402
 from bipedjax.learner import scan_updates  # noqa: E402
 from bipedjax.robot import ACTION_SIZE  # noqa: E402
 from bipedjax.task import OBS_SIZE  # noqa: E402
 from bipedjax.td3 import TD3  # noqa: E402
 
 NETWORKS = ((400, 300), (256, 256))
-QUICK_CAPACITY = 4096
 UPDATE_REPLAY_ROWS = 65536  # the fixed random replay the update-only timing samples from
 
 
@@ -59,15 +58,12 @@ class TD3WithCond(TD3):
 
 
 def _config(algo: str, hidden: Sequence[int], num_seeds: int, iterations: int, quick: bool) -> Config:
-    cfg = Config()
-    for path, value in (("agent.algo", algo), ("agent.actor_hidden", tuple(hidden)),
-                        ("agent.critic_hidden", tuple(hidden)), ("train.num_seeds", num_seeds),
-                        ("train.chunk_iterations", iterations), ("train.warmup_steps", 0)):
-        cfg = replace_path(cfg, path, value)
-    if quick:
-        cfg = replace_path(replace_path(cfg, "train.replay_capacity", QUICK_CAPACITY), "train.num_envs",
-                           common.QUICK_NUM_ENVS[0])
-    return cfg.validate()
+    """The default config but for the algorithm, the networks, the seeds and the chunk (warm-up 0);
+    --quick: `common.QUICK_TRAINING`'s batch and buffer."""
+    return common.bench_config({**(common.QUICK_TRAINING if quick else {}), "agent.algo": algo,
+                                "agent.actor_hidden": tuple(hidden), "agent.critic_hidden": tuple(hidden),
+                                "train.num_seeds": num_seeds, "train.chunk_iterations": iterations,
+                                "train.warmup_steps": 0})
 
 
 def _update_only(learner, cfg: Config):
@@ -91,18 +87,15 @@ def measure(hidden: Sequence[int], num_seeds: int, iterations: int, repeats: int
     variants = {}
     for name, algo in (("ddpg", "ddpg"), ("td3", "td3"), ("td3_cond", "td3")):
         cfg = _config(algo, hidden, num_seeds, iterations, quick)
-        learner = TD3WithCond(cfg.agent, OBS_SIZE, ACTION_SIZE) if name == "td3_cond" else None
+        learner = TD3WithCond(cfg, OBS_SIZE, ACTION_SIZE) if name == "td3_cond" else program.biped_learner(cfg)
         fns = program.make_train(cfg, learner)
         ts = fns.init(program.seed_keys(cfg))
-        start = time.perf_counter()
-        compiled = fns.chunk.lower(ts).compile()
-        learner = learner or program.make_learner(cfg)
-        update_fn = _update_only(learner, cfg)
+        compiled, compile_s = common.compile_timed(fns.chunk, ts)
         keys = jax.random.split(jax.random.PRNGKey(1), num_seeds)
         agent = jax.vmap(learner.init)(keys)
-        jax.block_until_ready(update_fn(agent, keys))
-        variants[name] = {"cfg": cfg, "chunk": compiled, "ts": ts, "compile_s": time.perf_counter() - start,
-                          "update_fn": update_fn, "agent": agent, "keys": keys}
+        update_fn, update_compile_s = common.compile_timed(_update_only(learner, cfg), agent, keys)
+        variants[name] = {"cfg": cfg, "chunk": compiled, "ts": ts, "compile_s": compile_s,
+                          "update_fn": update_fn, "update_compile_s": update_compile_s, "agent": agent, "keys": keys}
 
     def runner(v):
         def run():
@@ -131,6 +124,7 @@ def measure(hidden: Sequence[int], num_seeds: int, iterations: int, repeats: int
             "iterations": iterations, "agent_sps": iterations * t.num_envs * num_seeds / s,
             "updates_per_s": iterations * t.updates_per_step * num_seeds / s,
             "cost_vs_ddpg": s / ddpg_s, "spread": common.spread(seconds[name]), "compile_s": v["compile_s"],
+            "update_compile_s": v["update_compile_s"],
             "seconds": seconds[name],
             "update_only_ms": 1e3 * common.median(update_seconds[name]) / (t.updates_per_step * iterations),
             "update_cost_vs_ddpg": common.median(update_seconds[name]) / ddpg_update_s,

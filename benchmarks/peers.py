@@ -1,4 +1,4 @@
-"""Peers on the same machine and task, at equal wall-clock: our DDPG, brax SAC, SB3 DDPG and TD3.
+"""Peers on the same machine and task, at equal wall-clock: our TD3, brax SAC, SB3 DDPG and TD3.
 
     python benchmarks/peers.py --wall 150             # each trainer gets 150 s of wall time
     python benchmarks/peers.py --quick
@@ -8,9 +8,11 @@ Each trainer trains on the default task (`bipedjax.config.Config()`: reward, par
 (compilation included: the user waits for it too; the JAX trainers' compile seconds are
 reported separately), then its deterministic policy is evaluated by one evaluator for all:
 `bipedjax.rollout.rollout_mujoco` (the Gymnasium C-engine env, the same episode keys for every
-peer) and `bipedjax.analysis.episode_stats` (falls, forward speed).
+peer) and `bipedjax.eval_stats.episode_stats` (falls, forward speed).
 
-  bipedjax_ddpg  bipedjax.program at the default config (its jitted chunk looped until the budget)
+  bipedjax_td3   bipedjax.program at the default config (its jitted chunk looped until the budget),
+                 i.e. the default learner, `Config().agent.algo` (TD3): the entry is named after
+                 it (`OURS`), and its settings record the algo it ran
   brax_sac       brax.training.agents.sac on our MJX `BipedEnv` (brax wraps it with its own episode
                  and auto-reset wrappers); stopped at the first evaluation past the budget, its
                  policy read back from that evaluation's checkpoint
@@ -19,13 +21,13 @@ peer) and `bipedjax.analysis.episode_stats` (falls, forward speed).
                  MathWorks example); the `peers` extra, skipped with a message when not installed
 
 Steps/s are agent steps per second of training wall time after the first compile (for SB3,
-over the whole budget, learning included).
+over the whole budget, learning included). Our trainer's compile seconds are the training
+chunk's (`common.compile_timed`), whether it compiles here or gets a compiled program.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import functools
 import os
 import sys
@@ -45,7 +47,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import bipedjax.gym  # noqa: E402,F401  (registers bipedjax/Biped-v0 for SB3)
-from bipedjax import BipedEnv, analysis, program  # noqa: E402
+from bipedjax import BipedEnv, eval_stats, program  # noqa: E402
 from bipedjax.config import Config  # noqa: E402
 from bipedjax.rollout import rollout_mujoco  # noqa: E402
 
@@ -59,12 +61,12 @@ class _StopTraining(Exception):
 # ---------------------------------------------------------------------------------------------
 def evaluate_policy(policy: Callable[[np.ndarray], np.ndarray], episodes: int, seed: int = 123) -> Dict[str, Any]:
     """Deterministic episodes in the C-engine Gymnasium env: falls and forward speed."""
-    config = Config()
+    config = common.bench_config()
     env = BipedEnv(config, auto_reset=False)
     keys = jax.random.split(jax.random.PRNGKey(seed), episodes)
     start = time.perf_counter()
     rollout = rollout_mujoco(config, env, policy, keys)  # the physics as drawn, no param_scale
-    stats = analysis.episode_stats(rollout)
+    stats = eval_stats.episode_stats(rollout)
     return {
         "episodes": episodes,
         "falls": int(np.sum(stats["fell"])),
@@ -78,25 +80,27 @@ def evaluate_policy(policy: Callable[[np.ndarray], np.ndarray], episodes: int, s
 
 
 # ---------------------------------------------------------------------------------------------
-# Our DDPG
+# Ours: bipedjax at the default config
 # ---------------------------------------------------------------------------------------------
-def bipedjax_ddpg(wall_s: float, quick: bool, prepared: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
-    """`prepared`: an already compiled training program (`cfg`, `fns`, `chunk`, `ts`,
-    `compile_s`, as benchmarks/train_sps.py's `keep` gives it) to train on instead of compiling
-    one: run.py --quick hands over the training part's, so that its two-minute budget does not
-    pay the same compile twice. Its compile seconds count against the wall budget as usual."""
+OURS = f"bipedjax_{Config().agent.algo}"
+"""Our trainer's entry, named after the learner the default config runs (bipedjax_td3)."""
+
+
+def bipedjax_default(wall_s: float, quick: bool, prepared=None) -> Dict[str, Any]:
+    """Our trainer at the default config (--quick: `common.QUICK_TRAINING`). `prepared`: an
+    already compiled training program (a `train_sps.TrainProgram`: cfg, fns, chunk, ts,
+    compile_s) to train on instead of compiling one: run.py --quick hands over the training
+    part's, so that its two-minute budget does not pay the same compile twice. Its compile
+    seconds count against the wall budget as usual."""
     if prepared is not None:
-        cfg, fns, chunk, ts, compile_s = (prepared[k] for k in ("cfg", "fns", "chunk", "ts", "compile_s"))
+        cfg, fns, chunk, ts, compile_s = prepared
         start = time.perf_counter() - compile_s
     else:
-        cfg = Config()
-        if quick:
-            cfg = _small_training(cfg)
+        cfg = common.bench_config(common.QUICK_TRAINING if quick else {})
         start = time.perf_counter()
         fns = program.make_train(cfg)
         ts = fns.init(program.seed_keys(cfg))
-        chunk = fns.chunk.lower(ts).compile()
-        compile_s = time.perf_counter() - start
+        chunk, compile_s = common.compile_timed(fns.chunk, ts)
     per_chunk = cfg.train.num_envs * cfg.train.chunk_iterations
     steps, train_start = 0, time.perf_counter()
     while True:
@@ -109,7 +113,8 @@ def bipedjax_ddpg(wall_s: float, quick: bool, prepared: Optional[Dict[str, Any]]
     actor = jax.tree.map(lambda x: x[0], fns.learner.policy_params(ts.agent))  # seed 0
     act = jax.jit(fns.learner.policy)
     return {
-        "settings": {"num_envs": cfg.train.num_envs, "updates_per_step": cfg.train.updates_per_step,
+        "settings": {"algo": cfg.agent.algo, "num_envs": cfg.train.num_envs,
+                     "updates_per_step": cfg.train.updates_per_step,
                      "batch_size": cfg.agent.batch_size, "warmup_steps": cfg.train.warmup_steps,
                      "hidden": list(cfg.agent.actor_hidden)},
         "compile_s": compile_s, "wall_s": time.perf_counter() - start, "agent_steps": steps,
@@ -117,13 +122,6 @@ def bipedjax_ddpg(wall_s: float, quick: bool, prepared: Optional[Dict[str, Any]]
         "updates": int(max(0, steps - cfg.train.warmup_steps) // cfg.train.num_envs * cfg.train.updates_per_step),
         "policy": lambda obs: np.asarray(act(actor, jnp.asarray(obs, jnp.float32))),
     }
-
-
-def _small_training(cfg: Config) -> Config:
-    """--quick on its own (no prepared program): a small batch, short chunks, a small buffer."""
-    train = dataclasses.replace(cfg.train, num_envs=common.QUICK_NUM_ENVS[0], chunk_iterations=8, warmup_steps=64,
-                                replay_capacity=4096)
-    return dataclasses.replace(cfg, train=train, agent=dataclasses.replace(cfg.agent, batch_size=32)).validate()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -135,7 +133,7 @@ def brax_sac(wall_s: float, quick: bool) -> Dict[str, Any]:
     from brax.training.agents.sac import networks as sac_networks
     from brax.training.agents.sac import train as sac
 
-    cfg = Config()
+    cfg = common.bench_config()
     env = BipedEnv(cfg, auto_reset=False)  # brax adds its own episode and auto-reset wrappers
     if quick:
         settings = dict(num_envs=8, batch_size=32, min_replay_size=64, max_replay_size=4096,
@@ -261,18 +259,18 @@ def sb3(algo: str, wall_s: float, quick: bool) -> Dict[str, Any]:
 
 
 # ---------------------------------------------------------------------------------------------
-PEERS = ("bipedjax_ddpg", "brax_sac", "sb3_ddpg", "sb3_td3")
+PEERS = (OURS, "brax_sac", "sb3_ddpg", "sb3_td3")
 
 
 def run(quick: bool = False, wall_s: Optional[float] = None, episodes: Optional[int] = None,
-        which: Sequence[str] = PEERS, prepared_ddpg: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
-    """Train and evaluate each peer in `which`; `prepared_ddpg`: see `bipedjax_ddpg`."""
+        which: Sequence[str] = PEERS, prepared=None) -> Dict[str, Any]:
+    """Train and evaluate each peer in `which`; `prepared`: see `bipedjax_default`."""
     wall_s = wall_s if wall_s is not None else (2.0 if quick else 150.0)
     episodes = episodes or (1 if quick else 8)
     out: Dict[str, Any] = {"wall_budget_s": wall_s, "eval_episodes": episodes,
                            "evaluator": "bipedjax.rollout.rollout_mujoco (C engine), Config() task, deterministic policy"}
     missing = sb3_available()
-    runners = {"bipedjax_ddpg": lambda: bipedjax_ddpg(wall_s, quick, prepared_ddpg), "brax_sac": lambda: brax_sac(wall_s, quick),
+    runners = {OURS: lambda: bipedjax_default(wall_s, quick, prepared), "brax_sac": lambda: brax_sac(wall_s, quick),
                "sb3_ddpg": lambda: sb3("ddpg", wall_s, quick), "sb3_td3": lambda: sb3("td3", wall_s, quick)}
     for name in which:
         if name.startswith("sb3") and missing:

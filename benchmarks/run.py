@@ -14,10 +14,12 @@ Parts:
             from the training part) from scratch.
   memory    peak resident memory of a short default training run (`train.py` in a child
             process) and the replay buffer's bytes.
-  training  agent steps/s and updates/s of training (`bipedjax.program`'s chunk), from
-            benchmarks/train_sps.py.
-  peers     brax's SAC on our MJX env; Stable-Baselines3 DDPG and TD3 on `bipedjax/Biped-v0`
-            (the `peers` extra; skipped with a message when it is not installed). See peers.py.
+  training  agent steps/s and updates/s of training (`bipedjax.program`'s chunk at the default
+            config: the default learner, TD3 today), from benchmarks/train_sps.py.
+  peers     our trainer at the default config (`bipedjax_td3`: named after the default
+            learner), brax's SAC on our MJX env; Stable-Baselines3 DDPG and TD3 on
+            `bipedjax/Biped-v0` (the `peers` extra; skipped with a message when it is not
+            installed). See peers.py.
 
 Every figure is measured after a warm-up compile with `block_until_ready`, as the median of
 >= 3 repeats; every comparison is a ratio of figures taken in the same run. The machine, the
@@ -36,7 +38,7 @@ import tempfile
 import time
 import traceback
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional, Sequence
+from typing import Any, Callable, Dict, List, NamedTuple, Optional, Sequence
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
@@ -54,7 +56,6 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 import bipedjax  # noqa: E402
 from bipedjax import program  # noqa: E402
-from bipedjax.config import Config  # noqa: E402
 
 PARTS = ("physics", "compile", "memory", "training", "peers")
 FULL_NUM_ENVS = (1, 4, 16, 64, 256, 1024, 4096)
@@ -64,21 +65,27 @@ RESULTS_DIR = Path(__file__).resolve().parent / "results"
 # ---------------------------------------------------------------------------------------------
 # physics
 # ---------------------------------------------------------------------------------------------
-def run_physics(env: bipedjax.BipedEnv, num_envs: Sequence[int], steps: int, repeats: int,
-                keep: Optional[Dict[str, Any]] = None) -> List[Dict[str, Any]]:
-    """`keep` receives the last batch's compiled env program (see env_sps.measure_batch)."""
+class Physics(NamedTuple):
+    """The physics part: its rows (JSON data) and the last batch's compiled env program."""
+
+    rows: List[Dict[str, Any]]
+    env_program: Optional[env_sps.EnvProgram]
+
+
+def run_physics(env: bipedjax.BipedEnv, num_envs: Sequence[int], steps: int, repeats: int) -> Physics:
     rows = []
+    env_program = None
     lines = env_sps.Lines(bare_mjx=True, env=True, mujoco_c=True, mj_step=True)
     for n in num_envs:
         common.log(f"[physics] num_envs {n} ...")
-        row = env_sps.measure_batch(env, n, steps, repeats, lines, keep=keep)
+        row, env_program = env_sps.measure_batch(env, n, steps, repeats, lines)
         c1 = row["mujoco_c_1thread_physics_sps"]
         for name in ("bare_mjx", "env", "mujoco_c"):
             row[f"{name}_over_mujoco_c_1thread"] = row[f"{name}_physics_sps"] / c1
         rows.append(row)
         common.log(f"[physics]   bare {row['bare_mjx_physics_sps']:,.0f}  env {row['env_physics_sps']:,.0f}  "
                    f"C-1thread {c1:,.0f}  C-rollout {row['mujoco_c_physics_sps']:,.0f} physics steps/s")
-    return rows
+    return Physics(rows, env_program)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -90,7 +97,7 @@ def run_compile(env: bipedjax.BipedEnv, num_envs: int, repeats: int) -> Dict[str
     actions = env_sps.random_actions(num_envs, 1)[0]
     env_s = []
     for _ in range(repeats):
-        _, s = env_sps.compile_timed(jax.jit(jax.vmap(env.step)), states, actions)
+        _, s = common.compile_timed(jax.jit(jax.vmap(env.step)), states, actions)
         env_s.append(s)
     return {"num_envs": num_envs, "repeats": repeats, "env_step_s": common.median(env_s), "env_step_s_all": env_s}
 
@@ -112,7 +119,7 @@ def quick_compile(result: Dict[str, Any]) -> Dict[str, Any]:
     """--quick: compile figures measured by the other parts instead of compiling again."""
     rows = result.get("physics")
     if not isinstance(rows, list):
-        return run_compile(bipedjax.BipedEnv(), QUICK_NUM_ENVS[0], 1)
+        return run_compile(bipedjax.BipedEnv(common.bench_config()), QUICK_NUM_ENVS[0], 1)
     r = rows[-1]
     return {"num_envs": r["num_envs"], "repeats": 1, "env_step_s": r["env_compile_s"],
             "env_step_s_all": [r["env_compile_s"]],
@@ -173,8 +180,8 @@ class MemoryRun:
 
 def replay_figures() -> Dict[str, Any]:
     """The replay buffer's bytes at the default config (the training program's buffer, not
-    allocated)."""
-    cfg = Config()
+    allocated): bytes per transition x capacity x seeds."""
+    cfg = common.bench_config()
     buffer = program.make_train(cfg).buffer
     return {"replay_bytes": int(buffer.nbytes) * cfg.train.num_seeds,
             "replay_bytes_per_transition": int(buffer.bytes_per_transition),
@@ -186,12 +193,11 @@ def short_training_args(quick: bool) -> List[str]:
     allocated in full at the start, so the run's memory is reached early). --quick: two chunks of
     the training part's quick program (same batch, chunk length, no warm-up, small buffer), which
     the child then loads from the compilation cache (see main)."""
-    t = Config().train
     if quick:
-        n, k = QUICK_NUM_ENVS[0], QUICK_STEPS_PER_CALL
-        return ["--train.num-envs", str(n), "--train.chunk-iterations", str(k), "--train.warmup-steps", "0",
-                "--train.total-steps", str(2 * n * k), "--train.replay-capacity", str(train_sps.QUICK_CAPACITY),
+        t = common.bench_config(common.QUICK_TRAINING).train
+        return [*common.train_args(common.QUICK_TRAINING), "--train.total-steps", str(2 * t.num_envs * t.chunk_iterations),
                 "--no-progress", "--no-tensorboard"]
+    t = common.bench_config().train
     total = t.warmup_steps + 2 * t.num_envs * t.chunk_iterations
     return ["--train.total-steps", str(total), "--no-progress"]
 
@@ -202,14 +208,13 @@ def short_training_args(quick: bool) -> List[str]:
 TRAINING_NUM_ENVS = (64, 256, 1024, 4096)
 
 
-def run_training(quick: bool, keep: Optional[Dict[str, Any]] = None,
-                 env_program: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
+def run_training(quick: bool, env_program: Optional[env_sps.EnvProgram] = None) -> train_sps.Benchmark:
     """benchmarks/train_sps.py: training vs env-only agent steps/s, per num_envs at the default
-    updates per step; the ratio is the physics share of training time. `keep` receives the last
-    row's compiled training program, `env_program` is the physics part's compiled env program
-    (see train_sps.measure)."""
+    updates per step; the ratio is the physics share of training time. `env_program`: the
+    physics part's compiled env program (see train_sps.measure). Returns the result and the
+    last row's compiled training program."""
     if quick:
-        return train_sps.benchmark(quick=True, keep=keep, env_program=env_program or None)
+        return train_sps.benchmark(quick=True, env_program=env_program)
     return train_sps.benchmark(quick=False, num_envs=TRAINING_NUM_ENVS)
 
 
@@ -217,9 +222,9 @@ class PeersChild:
     """--quick: brax SAC and SB3 in a child process of their own (`peers.py --quick --only
     ...`), started first and run alongside the other parts, as the memory part's train.py is.
     Most of a quick run is single-threaded XLA compilation, so on a 2-core machine two processes
-    compiling side by side take about the time of one. Our DDPG trains in this process, on the
-    training part's compiled program (see run_peers); with that split both processes end at
-    about the same time."""
+    compiling side by side take about the time of one. Our trainer (`peers.OURS`) trains in this
+    process, on the training part's compiled program (see run_peers); with that split both
+    processes end at about the same time."""
 
     names = ("brax_sac", "sb3_ddpg", "sb3_td3")
 
@@ -258,12 +263,13 @@ class PeersChild:
         return {n: out.get(n, {"failed": f"{why}: {tail[0][-300:]}"}) for n in self.names}
 
 
-def run_peers(quick: bool, prepared_ddpg: Optional[Dict[str, Any]] = None,
+def run_peers(quick: bool, prepared: Optional[train_sps.TrainProgram] = None,
               child: Optional[PeersChild] = None) -> Dict[str, Any]:
+    """`prepared`: a compiled training program for our trainer (see peers.bipedjax_td3)."""
     if child is None:
-        return peers.run(quick=quick, prepared_ddpg=prepared_ddpg or None)
+        return peers.run(quick=quick, prepared=prepared)
     here = [n for n in peers.PEERS if n not in child.names]
-    out = peers.run(quick=quick, which=here, prepared_ddpg=prepared_ddpg or None)
+    out = peers.run(quick=quick, which=here, prepared=prepared)
     out.update(child.result())
     out["markdown"] = peers.markdown(out)
     return out
@@ -323,7 +329,8 @@ def markdown(result: Dict[str, Any]) -> str:
         out.append("")
     t = result.get("training")
     if isinstance(t, dict) and t.get("rows"):
-        out += ["## Training (DDPG, default config)", "",
+        algo = f"{t['default_algo'].upper()}, " if t.get("default_algo") else ""
+        out += [f"## Training ({algo}default config)", "",
                 "Agent steps/s of the trainer's chunk (act, step, store, learn) against the env alone on "
                 "random actions, timed interleaved; the ratio train/env is the physics share of training time.", "",
                 common.markdown_table(
@@ -391,8 +398,9 @@ def plot(result: Dict[str, Any], out_dir: Path) -> List[str]:
         for i, (k, label) in enumerate(labels.items()):
             if k in trows[0]:
                 ax.plot(n, [r.get(k) for r in trows], "o-", color=f"C{i}", label=label)
+        algo = f"{training['default_algo'].upper()} " if training.get("default_algo") else ""
         ax.set(xscale="log", yscale="log", xlabel="num_envs", ylabel="per second",
-               title="DDPG training throughput (default config)")
+               title=f"{algo}training throughput (default config)")
         ax.set_xticks(n, [str(x) for x in n])
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
@@ -428,23 +436,28 @@ def main(argv: Optional[Sequence[str]] = None) -> Dict[str, Any]:
     json_path = args.json or (str(out_dir / "benchmark.json") if out_dir else None)
 
     t0 = time.perf_counter()
-    env = bipedjax.BipedEnv()
+    env = bipedjax.BipedEnv(common.bench_config())
     result: Dict[str, Any] = {"machine": common.machine_info(), "versions": common.versions(), "quick": quick,
                               "parts": list(args.parts), "settings": env_sps.settings(env, steps, repeats)}
     result["settings"]["num_envs"] = list(num_envs)
     errors: Dict[str, str] = {}
     seconds: Dict[str, float] = {}
 
-    def part(name: str, fn: Callable[[], Any]):
+    def part(name: str, fn: Callable[[], Any], figures: Callable[[Any], Any] = lambda out: out):
+        """Run one part: `result[name]` = figures(fn()) (its JSON data); returns fn()'s value,
+        None when the part is not run or failed."""
         if name not in args.parts:
-            return
+            return None
         start = time.perf_counter()
+        out = None
         try:
-            result[name] = fn()
+            out = fn()
+            result[name] = figures(out)
         except Exception as err:  # one broken part must not lose the others' figures
             errors[name] = f"{type(err).__name__}: {err}"
             common.log(traceback.format_exc())
         seconds[name] = time.perf_counter() - start
+        return out
 
     memory: Optional[MemoryRun] = None
     if "memory" in args.parts and quick:
@@ -461,14 +474,14 @@ def main(argv: Optional[Sequence[str]] = None) -> Dict[str, Any]:
     elif "memory" in args.parts:
         memory = MemoryRun(quick, timeout_s=900)
     # --quick: brax SAC and SB3 alongside the rest (their figures are smoke, not timings), and
-    # our DDPG peer on the training part's program (`kept`) instead of a second compile of it.
+    # our trainer's peer entry on the training part's program instead of a second compile of it.
     peers_child = PeersChild(timeout_s=300) if quick and "peers" in args.parts else None
     # The same for the env-only program of the training part: the physics part's (same batch and
     # number of steps in --quick; train_sps compiles its own when they differ).
-    kept: Dict[str, Any] = {}
-    env_program: Dict[str, Any] = {}
-    part("physics", lambda: run_physics(env, num_envs, steps, repeats, env_program if quick else None))
-    part("training", lambda: run_training(quick, kept if quick else None, env_program))
+    physics = part("physics", lambda: run_physics(env, num_envs, steps, repeats), lambda p: p.rows)
+    env_program = physics.env_program if quick and physics is not None else None
+    training = part("training", lambda: run_training(quick, env_program), lambda b: b.result)
+    train_program = training.train_program if quick and training is not None else None
     if memory is not None and quick:
         memory.start()
     # The training part compiles the trainer's chunk once per num_envs: its compile seconds are
@@ -477,14 +490,14 @@ def main(argv: Optional[Sequence[str]] = None) -> Dict[str, Any]:
     part("compile", lambda: quick_compile(result) if quick else run_compile(env, 1024, 3))
     if "compile" in result:
         result["compile"].update(training_compile(result))
-    part("peers", lambda: run_peers(quick, kept, peers_child))
+    part("peers", lambda: run_peers(quick, train_program, peers_child))
     part("memory", lambda: (memory if memory.proc is not None or quick else memory.start()).result())
     if quick:
         result["note"] = ("--quick: a smoke run of every part at tiny sizes; its timings are not figures "
                           "(the brax SAC and SB3 peers run alongside the other parts; the training part times "
-                          "the physics part's env program, our DDPG peer trains on the training part's "
-                          "program, and the memory part's train.py, started after the training part, loads "
-                          "that program from the compilation cache)")
+                          f"the physics part's env program, our trainer's peer entry ({peers.OURS}) trains on the "
+                          "training part's program, and the memory part's train.py, started after the training "
+                          "part, loads that program from the compilation cache)")
     result["errors"] = errors
     result["part_seconds"] = seconds
     result["total_seconds"] = time.perf_counter() - t0

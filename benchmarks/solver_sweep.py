@@ -44,15 +44,15 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 import bipedjax  # noqa: E402
-from bipedjax.config import Config, replace_path  # noqa: E402
+from bipedjax.config import Config  # noqa: E402
 
 ITERATIONS = (1, 2, 4)
 LS_ITERATIONS = (2, 4, 8)
 
 
-def with_solver(cfg: Config, iterations: int, ls_iterations: int) -> Config:
-    cfg = replace_path(cfg, "env.solver_iterations", iterations)
-    return replace_path(cfg, "env.solver_ls_iterations", ls_iterations)
+def with_solver(iterations: int, ls_iterations: int) -> Config:
+    """The default config at these solver settings."""
+    return common.bench_config({"env.solver_iterations": iterations, "env.solver_ls_iterations": ls_iterations})
 
 
 # ---------------------------------------------------------------------------------------------
@@ -110,7 +110,7 @@ def qpos_errors(qpos: np.ndarray, reference: np.ndarray) -> Dict[str, float]:
 # ---------------------------------------------------------------------------------------------
 def sweep_solver(num_envs: int, steps: int, repeats: int, iterations: Sequence[int], ls_iterations: Sequence[int],
                  seed: int = 0, stability_chunks: int = 10) -> List[Dict[str, object]]:
-    base = bipedjax.BipedEnv()
+    base = bipedjax.BipedEnv(common.bench_config())
     substeps = base.config.env.substeps
     states = env_sps.standing_states(base, num_envs, seed)
     actions = env_sps.random_actions(num_envs, steps, seed + 1)
@@ -122,12 +122,12 @@ def sweep_solver(num_envs: int, steps: int, repeats: int, iterations: Sequence[i
     default = (base.config.env.solver_iterations, base.config.env.solver_ls_iterations)
     if default not in settings:  # the current default as the reference row
         settings.append(default)
-    envs = {s: bipedjax.BipedEnv(with_solver(base.config, *s)) for s in settings}
+    envs = {s: bipedjax.BipedEnv(with_solver(*s)) for s in settings}
     compiled, compile_s, mjx_final = {}, {}, {}
     for s, env in envs.items():
         common.log(f"[sweep] compiling iterations {s[0]} ls {s[1]} ...")
-        compiled[s], compile_s[s] = env_sps.compile_timed(env_sps.make_bare_chunk(env.mjx_model, substeps),
-                                                          data, actions)
+        compiled[s], compile_s[s] = common.compile_timed(env_sps.make_bare_chunk(env.mjx_model, substeps),
+                                                         data, actions)
         mjx_final[s] = np.asarray(compiled[s](data, actions).qpos, np.float64)
     mjx_seconds = common.time_interleaved({s: (lambda c=compiled[s]: c(data, actions)) for s in settings}, repeats)
 
@@ -215,24 +215,24 @@ def sphere_feet_xml(xml: str, radius: float = 0.003) -> str:
 
 def compare_sphere_feet(num_envs: int, steps: int, repeats: int, seed: int = 0,
                         path: Optional[str] = None) -> Dict[str, object]:
-    box = bipedjax.BipedEnv()
+    box = bipedjax.BipedEnv(common.bench_config())
     with open(box.config.env.model_path) as f:
         xml = f.read()
     path = path or os.path.join(tempfile.gettempdir(), "bipedjax_sphere_feet.xml")
     # mesh/texture paths are none here, so the file can live anywhere
     with open(path, "w") as f:
         f.write(sphere_feet_xml(xml))
-    sphere = bipedjax.BipedEnv(replace_path(box.config, "env.model_path", path))
+    sphere = bipedjax.BipedEnv(common.bench_config({"env.model_path": path}))
     substeps = box.config.env.substeps
     actions = env_sps.random_actions(num_envs, steps, seed + 1)
     programs, args = {}, {}
     for name, env in (("box", box), ("spheres", sphere)):
         states = env_sps.standing_states(env, num_envs, seed)
         common.log(f"[sweep] compiling {name} feet ...")
-        programs[f"{name}_bare"], _ = env_sps.compile_timed(env_sps.make_bare_chunk(env.mjx_model, substeps),
-                                                            states.pipeline_state, actions)
+        programs[f"{name}_bare"], _ = common.compile_timed(env_sps.make_bare_chunk(env.mjx_model, substeps),
+                                                           states.pipeline_state, actions)
         args[f"{name}_bare"] = (states.pipeline_state, actions)
-        programs[f"{name}_env"], _ = env_sps.compile_timed(env_sps.make_env_chunk(env), states, actions)
+        programs[f"{name}_env"], _ = common.compile_timed(env_sps.make_env_chunk(env), states, actions)
         args[f"{name}_env"] = (states, actions)
     seconds = common.time_interleaved({k: (lambda c=c, a=args[k]: c(*a)) for k, c in programs.items()}, repeats)
     mjx_steps = num_envs * steps * substeps

@@ -13,7 +13,7 @@ directory is `<ckpt_dir>/seed_<k>/`, each laid out as below and each loadable on
       replay/          only with --save-replay: StandardSave of the replay buffer (data + ring
                        position and size); bytes per transition x capacity
     best/<step>/       the checkpoint of the best in-training evaluation so far (train.eval_interval;
-                       bipedjax/evaluation.py's score), laid out as above without the replay
+                       bipedjax/eval_training.py's score), laid out as above without the replay
     metrics.jsonl, tb/ the run's log (see bipedjax/runlog.py)
 
 A checkpoint is written at every `train.checkpoint_interval` agent steps and at the end; the last
@@ -23,12 +23,13 @@ unfinished `<step>.orbax-checkpoint-tmp-*` is ignored here). Saves are synchrono
 carry is donated to the next chunk, so it must not be read after that.
 
 To read a checkpoint without bipedjax's trainer: `state` restores, without a target, as nested
-dicts (actor parameters at ["agent"]["actor_params"], a flax params dict for
-`bipedjax.networks.Actor`); `config` is plain JSON. Zero-size arrays (unused MJX fields) are not
-stored (orbax refuses them); `restore_run` recreates them from the template.
+dicts (["agent"] is the learner's state, whose fields its learner module documents); `config` is
+plain JSON. Zero-size arrays (unused MJX fields) are not stored (orbax refuses them);
+`restore_run` recreates them from the template.
 
 `load_policy(run_dir, step=None) -> (policy, config)`: `policy(obs)` is the jitted deterministic
-actor for one observation (29,) or a batch (N, 29), returning actions in [-1, 1]; `config` is the
+policy of the run's learner (`bipedjax.learners.make_learner`) for one observation (29,) or a
+batch (N, 29), returning actions in [-1, 1]; `config` is the
 `Config` rebuilt from the JSON. `step` is "best" (the best/ checkpoint), "latest", a step number,
 or None: the best checkpoint when the run has one, else the latest; `policy.which` says which.
 A resume always continues from the latest. Resume without a saved replay buffer starts from an empty buffer,
@@ -38,7 +39,10 @@ which the trainer refills with `train.warmup_steps` of random actions before lea
 from __future__ import annotations
 
 import dataclasses
+import gc
 import logging
+import sys
+import traceback
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, Tuple, Union
 
@@ -47,9 +51,12 @@ import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
 
-from bipedjax.config import RESUME_MAY_DIFFER, Config, ConfigError, from_dict, run_dirs, to_dict
-from bipedjax.networks import make_networks
+from bipedjax.config import DEFAULT_MODEL_PATH, RESUME_MAY_DIFFER, Config, ConfigError
+from bipedjax.config_io import from_dict, replace_path, to_dict
+from bipedjax.env import BipedEnv
+from bipedjax.learners import make_learner
 from bipedjax.robot import ACTION_SIZE
+from bipedjax.task import OBS_SIZE
 
 logging.getLogger("absl").setLevel(logging.ERROR)  # orbax's absl warnings about read-only dirs etc.
 
@@ -59,6 +66,27 @@ BEST = "best"
 
 class CheckpointError(ValueError):
     """A checkpoint directory is missing, empty, unreadable or does not fit the run."""
+
+
+# run directories ----------------------------------------------------------------------------
+SEED_PREFIX = "seed_"
+
+
+def run_dirs(root, num_seeds: int) -> List[Path]:
+    """Where each seed of a run logs and checkpoints: `root` itself for one seed, else
+    `root/seed_<k>` (each loadable on its own)."""
+    root = Path(root)
+    return [root] if num_seeds == 1 else [root / f"{SEED_PREFIX}{k}" for k in range(num_seeds)]
+
+
+def seed_dirs(root) -> List[Path]:
+    """The per-seed run directories of a --num-seeds K > 1 run, by seed (empty when `root` is a
+    run directory itself, or holds no seed_<k>/)."""
+    root = Path(root)
+    if not root.is_dir() or _steps(root):
+        return []
+    found = [p for p in root.glob(f"{SEED_PREFIX}*") if p.is_dir() and p.name[len(SEED_PREFIX):].isdigit()]
+    return sorted(found, key=lambda p: int(p.name[len(SEED_PREFIX):]))
 
 
 # writing ----------------------------------------------------------------------------------
@@ -97,6 +125,18 @@ def _steps(run_dir: Path) -> List[int]:
     return sorted(int(p.name) for p in run_dir.iterdir() if p.is_dir() and p.name.isdigit())
 
 
+def latest_step(run_dir: Path) -> Optional[int]:
+    """The step of a run directory's latest finished checkpoint (None: none yet)."""
+    run_dir = Path(run_dir)
+    steps = _steps(run_dir) if run_dir.is_dir() else []
+    return steps[-1] if steps else None
+
+
+def best_step(run_dir: Path) -> Optional[int]:
+    """The step of a run's best checkpoint (<run>/best/; None: the run has none)."""
+    return latest_step(Path(run_dir) / BEST)
+
+
 def resolve(run_dir: Path, step: Optional[int] = None) -> Tuple[Path, int]:
     """(the run dir, the step to read), or a CheckpointError naming the directory and the problem."""
     run_dir = Path(run_dir)
@@ -106,7 +146,7 @@ def resolve(run_dir: Path, step: Optional[int] = None) -> Tuple[Path, int]:
         raise CheckpointError(f"checkpoint directory {run_dir} is not a directory")
     steps = _steps(run_dir)
     if not steps:
-        seeds = sorted(p.name for p in run_dir.glob("seed_*") if p.is_dir())
+        seeds = [p.name for p in seed_dirs(run_dir)]
         if seeds:
             raise CheckpointError(f"checkpoint directory {run_dir} holds one run per seed ({', '.join(seeds)}): "
                                   f"pass one of them, e.g. {run_dir / seeds[0]}")
@@ -133,16 +173,63 @@ def _restore(run_dir: Path, step: int, **items) -> Any:
         with _reader(run_dir) as mgr:
             return mgr.restore(step, args=ocp.args.Composite(**items))
     except Exception as err:  # orbax/tensorstore raise many kinds; report them as one
+        _drop_orbax_leftovers()
         detail = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        detail = detail.split(" See full TensorStore details")[0]
         raise CheckpointError(f"checkpoint {Path(run_dir) / str(step)} is corrupt or unreadable: "
                               f"{type(err).__name__}: {detail[:300]}") from err
+
+
+def _from_orbax(unraisable) -> bool:
+    """Whether an unraisable exception comes from orbax's own code (a read coroutine of a failed
+    restore)."""
+    code = getattr(unraisable.object, "cr_code", None)
+    if code is not None and "orbax" in code.co_filename:
+        return True
+    return any("orbax" in f.f_code.co_filename for f, _ in traceback.walk_tb(unraisable.exc_traceback))
+
+
+def _closed_loop_callback(exc_type, exc, tb) -> bool:
+    """Whether an exception is asyncio refusing a callback for a loop already closed (TensorStore's
+    threads finishing reads for orbax's loop after a failed restore)."""
+    frames = [f.f_code.co_filename for f, _ in traceback.walk_tb(tb)]
+    return (exc_type is RuntimeError and str(exc) == "Event loop is closed" and bool(frames)
+            and all(name.endswith(("asyncio/base_events.py", "asyncio\\base_events.py")) for name in frames))
+
+
+def _drop_orbax_leftovers() -> None:
+    """Keep a failed restore to its one CheckpointError.
+
+    When one array of a checkpoint cannot be read, orbax stops its restore and closes its event
+    loop, but its reads of the other arrays go on: TensorStore's threads then hand their results
+    to the closed loop ("RuntimeError: Event loop is closed", printed through sys.excepthook), and
+    the read coroutines raise again when Python finalizes them ("Exception ignored in: <coroutine
+    ... _read_array_index_and_device_put>" with TensorStore's whole spec): about 100 lines at
+    exit for a checkpoint with one truncated file, some of the time. From the first failed
+    restore on, exactly these are dropped (every other exception still reaches the previous
+    hooks), and the leftovers that are already garbage are finalized now."""
+    if not getattr(sys.unraisablehook, "drops_orbax_leftovers", False):
+        previous_unraisable, previous_except = sys.unraisablehook, sys.excepthook
+
+        def unraisable_hook(unraisable):
+            if not _from_orbax(unraisable):
+                previous_unraisable(unraisable)
+
+        def except_hook(exc_type, exc, tb):
+            if not _closed_loop_callback(exc_type, exc, tb):
+                previous_except(exc_type, exc, tb)
+
+        unraisable_hook.drops_orbax_leftovers = True
+        sys.unraisablehook, sys.excepthook = unraisable_hook, except_hook
+    gc.collect()
 
 
 def load_config(run_dir: Path, step: Optional[int] = None) -> Config:
     """The Config saved with a checkpoint (a parent of seed_<k>/ dirs reads seed_0's)."""
     run_dir = Path(run_dir)
-    if run_dir.is_dir() and not _steps(run_dir) and (run_dir / "seed_0").is_dir():
-        run_dir = run_dir / "seed_0"
+    seeds = seed_dirs(run_dir)
+    if seeds:
+        run_dir = seeds[0]
     run_dir, step = resolve(run_dir, step)
     data = _restore(run_dir, step, config=ocp.args.JsonRestore()).config
     try:
@@ -280,6 +367,10 @@ def load_policy(ckpt_dir, step: Union[int, str, None] = None) -> Tuple[Policy, C
     """(policy, config) from a run directory's checkpoint: the best one if the run has one, else
     the latest; or `step` ("best", "latest" or a step number).
 
+    The policy is whatever the run's learner says it is: the saved learner state is read into
+    the learner's own state structure (`make_learner(config).init`'s), and the policy is its
+    `policy` on its `policy_params`; nothing here names a learner's parameters.
+
     Raises CheckpointError (a ValueError) naming the directory when it is missing, empty, holds
     per-seed runs (pass `<dir>/seed_<k>`), or is corrupt.
     """
@@ -287,9 +378,79 @@ def load_policy(ckpt_dir, step: Union[int, str, None] = None) -> Tuple[Policy, C
     where, step, which = select(run_dir, step)
     config = load_config(where, step)
     state = _restore(where, step, state=ocp.args.StandardRestore()).state
+    learner = make_learner(config, OBS_SIZE, ACTION_SIZE)
     try:
-        actor_params = jax.tree.map(jnp.asarray, state["agent"]["actor_params"])
-    except (KeyError, TypeError) as err:
-        raise CheckpointError(f"checkpoint {where / str(step)} holds no actor parameters") from err
-    actor, _ = make_networks(config.agent, ACTION_SIZE)
-    return Policy(params=actor_params, apply=jax.jit(actor.apply), step=step, run_dir=run_dir, which=which), config
+        agent = _as_structure(jax.eval_shape(learner.init, jax.random.PRNGKey(0)), state["agent"])
+    except (KeyError, IndexError, TypeError, ValueError) as err:
+        raise CheckpointError(f"checkpoint {where / str(step)} is from an incompatible model: its saved state holds "
+                              f"no {config.agent.algo} learner that fits its config ({type(err).__name__}: {err})"
+                              ) from err
+    params = learner.policy_params(agent)
+    return Policy(params=params, apply=jax.jit(learner.policy), step=step, run_dir=run_dir, which=which), config
+
+
+def _as_structure(template, raw):
+    """The arrays of an orbax restore without a target (`raw`: dicts for structs, named tuples and
+    dicts, lists for tuples) in the pytree structure of `template` (ShapeDtypeStructs), each
+    checked for its shape."""
+    def at(path):
+        node = raw
+        for key in path:
+            if isinstance(key, jax.tree_util.GetAttrKey):
+                node = node[key.name]
+            elif isinstance(key, jax.tree_util.DictKey):
+                node = node[key.key]
+            elif isinstance(key, jax.tree_util.SequenceKey):
+                node = node[key.idx]
+            else:
+                raise TypeError(f"cannot follow {key!r}")
+        return node
+
+    paths, treedef = jax.tree_util.tree_flatten_with_path(template)
+    leaves = []
+    for path, expected in paths:
+        value = jnp.asarray(at(path))
+        if value.shape != expected.shape:
+            raise ValueError(f"{jax.tree_util.keystr(path)} has shape {value.shape}, the config's learner "
+                             f"{expected.shape}")
+        leaves.append(value.astype(expected.dtype))
+    return jax.tree_util.tree_unflatten(treedef, leaves)
+
+
+# compatibility ------------------------------------------------------------------------------
+def resolve_model_path(config: Config, where: Path) -> Config:
+    """The run's model file; a run copied from elsewhere falls back to this checkout's model."""
+    path = Path(config.env.model_path)
+    if path.is_file():
+        return config
+    if path.name == Path(DEFAULT_MODEL_PATH).name and Path(DEFAULT_MODEL_PATH).is_file():
+        print(f"note: the run's model {path} does not exist here; using {DEFAULT_MODEL_PATH}")
+        return replace_path(config, "env.model_path", DEFAULT_MODEL_PATH)
+    raise CheckpointError(f"checkpoint {where}: its model file {path} does not exist "
+                          "(pass --override env.model_path=PATH)")
+
+
+def policy_env(policy: Policy, config: Config, where: Path) -> BipedEnv:
+    """The evaluation env of `config` (no auto-reset), after checking that the checkpoint's
+    policy acts on its observations with actions it takes (CheckpointError otherwise)."""
+    try:
+        env = BipedEnv(config, auto_reset=False)
+    except ConfigError:
+        raise
+    except ValueError as err:
+        raise CheckpointError(f"checkpoint {where} is from an incompatible model: {_first_line(err)}") from None
+    try:
+        action = np.asarray(policy(np.zeros((2, env.observation_size), np.float32)))
+    except Exception as err:  # noqa: BLE001 - flax shape errors and the like
+        raise CheckpointError(f"checkpoint {where} is from an incompatible model: its actor cannot act on the env's "
+                              f"{env.observation_size} observations with the saved network "
+                              f"({type(err).__name__}: {_first_line(err)[:200]})") from None
+    if action.shape != (2, env.action_size):
+        raise CheckpointError(f"checkpoint {where} is from an incompatible model: its actor gives actions of shape "
+                              f"{action.shape[1:]}, the env takes ({env.action_size},)")
+    return env
+
+
+def _first_line(err: BaseException) -> str:
+    text = str(err).strip()
+    return text.splitlines()[0][:300] if text else type(err).__name__

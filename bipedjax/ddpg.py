@@ -24,16 +24,16 @@ deviation; both bound the step).
 
 from __future__ import annotations
 
-from typing import Any, Callable, Dict, Tuple
+from typing import Any, Callable, NamedTuple, Tuple
 
 import jax
 import jax.numpy as jnp
 import optax
 from flax import struct
 
-from bipedjax.config import AgentConfig
-from bipedjax.learner import Metrics, gradient_step, make_optimizer, scan_updates
+from bipedjax.learner import ActionNoiseExploration, Metrics, gradient_step, make_optimizer, scan_updates
 from bipedjax.networks import l2_penalty, make_networks
+from bipedjax.noise import ActionNoise
 from bipedjax.replay import Transition
 
 
@@ -48,36 +48,70 @@ class AgentState:
     actor_opt_state: Any
     critic_opt_state: Any
     updates: jax.Array  # () int32, gradient updates done
+    average_actor_params: Any = None  # the Polyak-averaged actor (agent.policy_average > 0), else None
 
 
-class DDPG:
-    """The DDPG learner as pure functions over `AgentState`; the config is static."""
+class CriticStats(NamedTuple):
+    """What a critic loss reports besides its value (means over the minibatch)."""
 
-    def __init__(self, cfg: AgentConfig, obs_size: int, action_size: int):
-        self.cfg = cfg
+    td_loss: jax.Array  # the TD (or distributional) loss, L2 excluded
+    q_mean: jax.Array  # Q(s, a) of the online critic
+    target_mean: jax.Array  # the TD target's (expected) value
+
+
+class DDPG(ActionNoiseExploration):
+    """The DDPG learner as pure functions over `AgentState`; the config is static.
+
+    Its settings are the shared `config.agent` (`bipedjax.learners.AgentConfig`); it explores
+    with `config.exploration`'s action noise (`learner.ActionNoiseExploration`).
+    """
+
+    name = "ddpg"
+    settings: Tuple[str, ...] = ()
+    """The `config.algos` sections this learner reads (DDPG: none of its own)."""
+
+    def __init__(self, config, obs_size: int, action_size: int):
+        self.config = config
+        self.cfg = config.agent
         self.obs_size = obs_size
         self.action_size = action_size
-        self.actor, self.critic = make_networks(cfg, action_size)
-        self.actor_opt = make_optimizer(cfg.actor_lr, cfg.grad_clip)
-        self.critic_opt = make_optimizer(cfg.critic_lr, cfg.grad_clip)
+        self.noise = ActionNoise(config.exploration, config.env.control_dt, action_size)
+        self.actor, self.critic = self.make_networks()
+        self.actor_opt = make_optimizer(self.cfg.actor_lr, self.cfg.grad_clip)
+        self.critic_opt = make_optimizer(self.cfg.critic_lr, self.cfg.grad_clip)
         self.critic_step = gradient_step(self.critic_loss, self.critic_opt)
         self.actor_step = gradient_step(self.actor_loss, self.actor_opt)
 
+    @classmethod
+    def check_config(cls, config) -> None:
+        """Refuse (ConfigError) settings this learner cannot run with; DDPG runs with any."""
+
+    def make_networks(self):
+        return make_networks(self.cfg, self.action_size)
+
     # setup -------------------------------------------------------------------------------
+    def init_critic(self, key: jax.Array, obs: jax.Array, action: jax.Array):
+        """The online critic's parameters (TD3: the stacked twins)."""
+        return self.critic.init(key, obs, action)
+
+    def init_critic_opt(self, critic_params):
+        return self.critic_opt.init(critic_params)
+
     def init(self, key: jax.Array) -> AgentState:
         key_actor, key_critic = jax.random.split(key)
         obs = jnp.zeros((1, self.obs_size), jnp.float32)
         action = jnp.zeros((1, self.action_size), jnp.float32)
         actor_params = self.actor.init(key_actor, obs)
-        critic_params = self.critic.init(key_critic, obs, action)
+        critic_params = self.init_critic(key_critic, obs, action)
         return AgentState(
             actor_params=actor_params,
             critic_params=critic_params,
             target_actor_params=actor_params,  # targets start as copies (Table 1, line 2)
             target_critic_params=critic_params,
             actor_opt_state=self.actor_opt.init(actor_params),
-            critic_opt_state=self.critic_opt.init(critic_params),
+            critic_opt_state=self.init_critic_opt(critic_params),
             updates=jnp.zeros((), jnp.int32),
+            average_actor_params=actor_params if self.cfg.policy_average > 0 else None,
         )
 
     # acting ------------------------------------------------------------------------------
@@ -86,7 +120,12 @@ class DDPG:
         return self.actor.apply(actor_params, obs)
 
     def policy_params(self, state: AgentState):
-        return state.actor_params
+        """The run's policy: the averaged actor when `agent.policy_average` > 0, else the online one."""
+        return state.average_actor_params if self.cfg.policy_average > 0 else state.actor_params
+
+    def acting_params(self, state: AgentState):
+        """The actor that explores: the online one, or the averaged one with `agent.act_with_average`."""
+        return state.average_actor_params if self.cfg.act_with_average else state.actor_params
 
     def q_value(self, critic_params, obs: jax.Array, action: jax.Array) -> jax.Array:
         return self.critic.apply(critic_params, obs, action)
@@ -101,24 +140,25 @@ class DDPG:
         next_q = self.q_value(state.target_critic_params, batch.next_obs, next_action)
         return batch.reward + self.cfg.discount * (1.0 - batch.done) * next_q  # (N,)
 
-    def critic_loss(self, critic_params, target: jax.Array, batch: Transition) -> Tuple[jax.Array, Dict]:
+    def critic_loss(self, critic_params, target: jax.Array, batch: Transition) -> Tuple[jax.Array, CriticStats]:
         q = self.q_value(critic_params, batch.obs, batch.action)  # (N,)
         td_loss = jnp.mean(jnp.square(target - q))
         loss = td_loss + 0.5 * self.cfg.critic_l2 * l2_penalty(critic_params)
-        return loss, {"losses/critic": td_loss, "q/mean": jnp.mean(q), "q/target": jnp.mean(target)}
+        return loss, CriticStats(td_loss=td_loss, q_mean=jnp.mean(q), target_mean=jnp.mean(target))
 
-    def actor_loss(self, actor_params, critic_params, batch: Transition) -> Tuple[jax.Array, Dict]:
+    def actor_loss(self, actor_params, critic_params, batch: Transition) -> Tuple[jax.Array, jax.Array]:
         q = self.q_value(critic_params, batch.obs, self.policy(actor_params, batch.obs))  # (N,)
         pg_loss = -jnp.mean(q)
         loss = pg_loss + 0.5 * self.cfg.actor_l2 * l2_penalty(actor_params)
-        return loss, {"losses/actor": pg_loss}
+        return loss, pg_loss
 
     # update ------------------------------------------------------------------------------
     def critic_update(self, state: AgentState, batch: Transition, key: jax.Array) -> Tuple[AgentState, Metrics]:
         """Table 1 line 10: one critic step on the TD target (counts as one update)."""
         target = jax.lax.stop_gradient(self.critic_target(state, batch, key))
-        critic_params, critic_opt_state, metrics = self.critic_step(
+        critic_params, critic_opt_state, stats = self.critic_step(
             state.critic_params, state.critic_opt_state, target, batch)
+        metrics = {"losses/critic": stats.td_loss, "q/mean": stats.q_mean, "q/target": stats.target_mean}
         return state.replace(critic_params=critic_params, critic_opt_state=critic_opt_state,
                              updates=state.updates + 1), metrics
 
@@ -129,7 +169,7 @@ class DDPG:
     def actor_update(self, state: AgentState, batch: Transition) -> Tuple[AgentState, Metrics]:
         """Table 1 lines 11-12: one actor step against the current critic, then every target
         network moves by tau towards its online network."""
-        actor_params, actor_opt_state, metrics = self.actor_step(
+        actor_params, actor_opt_state, pg_loss = self.actor_step(
             state.actor_params, state.actor_opt_state, self.actor_critic_params(state), batch)
         tau = self.cfg.tau
         state = state.replace(
@@ -138,7 +178,10 @@ class DDPG:
             target_critic_params=optax.incremental_update(state.critic_params, state.target_critic_params, tau),
             actor_opt_state=actor_opt_state,
         )
-        return state, metrics
+        if self.cfg.policy_average > 0:
+            state = state.replace(average_actor_params=optax.incremental_update(
+                actor_params, state.average_actor_params, self.cfg.policy_average))
+        return state, {"losses/actor": pg_loss}
 
     def update(self, state: AgentState, batch: Transition, key: jax.Array) -> Tuple[AgentState, Metrics]:
         """Table 1 lines 10-12 on one minibatch."""

@@ -4,7 +4,7 @@ Gait classes (the paper, Section 5): res1 hops on the left leg (the left leg wel
 hops on the right leg, res3 uses both legs but far too fast, res4 walks well on both legs in a
 straight line without falling. Episodes that fit none of them (a fall without a one-legged gait,
 standing still, drifting off the line) are "other", with the reason. The rule, in order, over the
-features of `gait_features` and the thresholds of `bipedjax.config.GaitConfig`:
+features of `gait_features` and the thresholds of `GaitConfig` below:
 
   1. one-legged (res1 / res2): the feet made at least `min_touchdowns` touchdowns in all, and
      one foot made at least `hop_step_share` of them, or fewer than `min_alternation` of the
@@ -32,13 +32,65 @@ evaluate.py's `--override gait.<field>=<value>` changes a threshold.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any, Dict, List, Sequence
 
 import numpy as np
 
-from bipedjax.analysis import GRAVITY, euler_zyx
-from bipedjax.config import GaitConfig
+from bipedjax.eval_stats import GRAVITY, euler_zyx
+from bipedjax.checks import check, int_at_least, nonnegative, positive
 from bipedjax.rollout import Rollout
+
+
+@dataclass(frozen=True)
+class GaitConfig:
+    """Thresholds of the gait classifier (`bipedjax.gait.classify_gait`, where the rule is
+    documented) that sorts evaluation episodes into the paper's res1..res4. Lengths relative to
+    the leg are in leg lengths L = thigh + shank (0.2 m for the nominal robot). `evaluate.py
+    --override gait.<field>=<value>` changes them."""
+
+    contact_height: float = 0.001
+    """A foot is on the ground while the lowest point of its box is below this, in metres (the
+    standing feet sink slightly into MuJoCo's soft floor)."""
+    min_swing_steps: int = 2
+    """A touchdown (a step) needs at least this many control steps (2 = 50 ms) in the air before
+    it; shorter flights are contact chatter."""
+    min_touchdowns: int = 4
+    """Touchdowns of both feet together needed before an episode can be called one-legged."""
+    hop_step_share: float = 0.75
+    """One-legged when one foot makes at least this share of all touchdowns (3:1 or worse)."""
+    min_alternation: float = 0.5
+    """One-legged when fewer than this fraction of consecutive touchdowns switch feet (walking:
+    near 1, hopping on one foot: near 0)."""
+    lead_threshold: float = 0.25
+    """One-legged ("left leg significantly precedes the right") when one foot is ahead of the other
+    by more than this, in leg lengths, averaged over the episode (0.25 L = 5 cm, a foot's length)."""
+    min_steps_per_foot: int = 2
+    """Both legs are used when each foot makes at least this many touchdowns."""
+    max_froude: float = 0.1
+    """Too fast (res3) above this Froude number v^2 / (g L) of the forward speed: 0.1 is 0.44 m/s
+    for L = 0.2 m, 2.2 leg lengths per second, twice the r3 reward's design walking speed."""
+    max_flight_fraction: float = 0.2
+    """Too fast (res3, running or bounding) when both feet are off the ground for more than this
+    fraction of the episode (walking has no flight phase)."""
+    min_speed: float = 0.25
+    """Good walking (res4) needs a forward speed of at least this, in leg lengths per second
+    (0.05 m/s for L = 0.2 m)."""
+    max_lateral_drift: float = 0.15
+    """Good walking (res4) ends at most this far, in metres, to the side of its start."""
+    max_heading: float = 0.35
+    """Good walking (res4) ends with |yaw| at most this, in radians (20 degrees)."""
+
+    def validate(self) -> "GaitConfig":
+        for name in ("contact_height", "lead_threshold", "max_froude", "max_lateral_drift", "max_heading"):
+            positive(f"gait.{name}", getattr(self, name))
+        for name in ("min_speed", "max_flight_fraction"):
+            nonnegative(f"gait.{name}", getattr(self, name))
+        for name in ("min_swing_steps", "min_touchdowns", "min_steps_per_foot"):
+            int_at_least(f"gait.{name}", getattr(self, name), 1)
+        for name in ("hop_step_share", "min_alternation", "max_flight_fraction"):
+            check(0.0 <= getattr(self, name) <= 1.0, f"gait.{name} must be in [0, 1], got {getattr(self, name)!r}")
+        return self
 
 GAIT_CLASSES = ("res1", "res2", "res3", "res4")
 OTHER = "other"

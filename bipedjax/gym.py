@@ -39,7 +39,8 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from bipedjax.config import Config, from_dict, to_dict
+from bipedjax.config import Config
+from bipedjax.config_io import from_dict, to_dict
 from bipedjax.randomize import PhysicsParams, scale_params
 from bipedjax.robot import ACTION_SIZE, load_model
 from bipedjax.task import OBS_SIZE, Feet, Task, observe

@@ -1,12 +1,21 @@
-"""What the trainer asks of a learner, and the gradient step every learner shares.
+"""What the trainer asks of a learner, the default exploration, and the gradient step every
+learner shares.
 
 A learner is a pure-function object over its own state pytree (static config in `self`), as
-Brax's agents are. The trainer (`bipedjax.program`) needs exactly this:
+Brax's agents are, built by `bipedjax.learners.make_learner(config)` from the registry there.
+The training program (`bipedjax.program`), the in-training evaluation and `load_policy` need
+exactly this:
 
+  name                                     the `agent.algo` it is registered under
   init(key) -> state                       networks, targets, optimizer states
   policy(params, obs) -> action            the deterministic actor, (..., obs) -> (..., 6) in [-1, 1]
-  policy_params(state) -> params           what `policy` (and a checkpoint's actor) reads
+  policy_params(state) -> params           what `policy` reads (evaluation, checkpoints' policy)
   critic_value(state, obs, action) -> q    Q(obs, action) for the logs' Q0, (...,)
+  explore_init(num_envs) -> xs             the exploration state, (num_envs, ...) leaves
+  explore(state, xs, obs, first, iteration, key) -> (action, xs, metrics)
+                                           the actions taken while training, for obs
+                                           (num_envs, obs_dim); `first` (num_envs,) marks
+                                           episode starts, `iteration` counts agent steps per env
   update(state, batch, key) -> (state, metrics)
                                            one gradient step on one minibatch; `key` for any
                                            noise the update draws (TD3's target smoothing)
@@ -14,10 +23,13 @@ Brax's agents are. The trainer (`bipedjax.program`) needs exactly this:
                                            len(keys) updates in a row, update i on
                                            sample(keys[i]); metrics are their means
 
-`metrics` is an open dict of scalars named `<group>/<name>` (`losses/critic`, `q/mean`, ...):
-the trainer and the run log pass every key through to metrics.jsonl and TensorBoard without
-listing them, so a learner adds a metric by returning it. `bipedjax.program.make_learner`
-builds the one that `agent.algo` names.
+`metrics` are open dicts of scalars named `<group>/<name>` (`losses/critic`, `q/mean`,
+`noise/sigma`, ...): the trainer and the run log pass every key through to metrics.jsonl and
+TensorBoard without listing them, so a learner adds a metric by returning it.
+
+`ActionNoiseExploration` is the default `explore`: the deterministic policy plus the configured
+action noise (`bipedjax.noise`: OU, Gaussian or none), clipped to [-1, 1]. A learner that
+explores its own way (a stochastic actor, per-env noise scales) overrides the two methods.
 """
 
 from __future__ import annotations
@@ -28,10 +40,14 @@ import jax
 import jax.numpy as jnp
 import optax
 
+from bipedjax.noise import ActionNoise
+
 Metrics = Dict[str, jax.Array]
 
 
 class Learner(Protocol):
+    name: str
+
     def init(self, key: jax.Array) -> Any: ...
 
     def policy(self, params: Any, obs: jax.Array) -> jax.Array: ...
@@ -40,9 +56,38 @@ class Learner(Protocol):
 
     def critic_value(self, state: Any, obs: jax.Array, action: jax.Array) -> jax.Array: ...
 
+    def explore_init(self, num_envs: int) -> Any: ...
+
+    def explore(self, state: Any, explore_state: Any, obs: jax.Array, first: jax.Array, iteration: jax.Array,
+                key: jax.Array) -> Tuple[jax.Array, Any, Metrics]: ...
+
     def update(self, state: Any, batch: Any, key: jax.Array) -> Tuple[Any, Metrics]: ...
 
     def learn(self, state: Any, sample: Callable[[jax.Array], Any], keys: jax.Array) -> Tuple[Any, Metrics]: ...
+
+
+class ActionNoiseExploration:
+    """The default exploration (a mixin): mu(obs) plus `config.exploration`'s action noise.
+
+    The noise state is the `ActionNoise` state (num_envs, action_size), reset at episode starts;
+    sigma decays with the agent steps per env (`ExplorationConfig.sigma_decay`).
+    """
+
+    noise: ActionNoise
+
+    def acting_params(self, state):
+        """The parameters of the policy that explores (default: the learner's policy)."""
+        return self.policy_params(state)
+
+    def explore_init(self, num_envs: int) -> jax.Array:
+        return self.noise.init(num_envs)
+
+    def explore(self, state, noise_state: jax.Array, obs: jax.Array, first: jax.Array, iteration: jax.Array,
+                key: jax.Array) -> Tuple[jax.Array, jax.Array, Metrics]:
+        mu = self.policy(self.acting_params(state), obs)  # (num_envs, action_dim)
+        sigma = self.noise.sigma(iteration)
+        noise_state, eps = self.noise.sample(self.noise.reset(noise_state, first), key, sigma)
+        return jnp.clip(mu + eps, -1.0, 1.0), noise_state, {"noise/sigma": sigma}
 
 
 def make_optimizer(lr: float, grad_clip: float) -> optax.GradientTransformation:
@@ -51,7 +96,7 @@ def make_optimizer(lr: float, grad_clip: float) -> optax.GradientTransformation:
     return optax.chain(optax.clip_by_global_norm(grad_clip), adam) if grad_clip > 0 else adam
 
 
-def gradient_step(loss_fn: Callable[..., Tuple[jax.Array, Metrics]], optimizer: optax.GradientTransformation):
+def gradient_step(loss_fn: Callable[..., Tuple[jax.Array, Any]], optimizer: optax.GradientTransformation):
     """`step(params, opt_state, *args) -> (params, opt_state, aux)`: one optimizer step on
     `loss_fn(params, *args) -> (loss, aux)` (Brax's `gradient_update_fn`; the clipping is the
     first link of the optimizer chain)."""

@@ -7,19 +7,18 @@
 Initialization as Lillicrap et al. / the MathWorks example: every hidden layer's weights and
 biases U(-1/sqrt(fan_in), 1/sqrt(fan_in)); the last layer of each network U(-c, c) with c small
 (`AgentConfig.actor_final_init`, `critic_final_init`), so that the initial actions and Q values
-are near zero. Sizes come from `AgentConfig`; parameters are plain pytrees (`module.init`), which
-drop into the training state, the seed vmap and orbax.
+are near zero. The modules have no default sizes: `make_networks(agent)` builds them from the
+`bipedjax.learners.AgentConfig`, the one place the sizes are set. Parameters are plain pytrees
+(`module.init`), which drop into the training state, the seed vmap and orbax.
 """
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Optional, Sequence
 
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
-
-from bipedjax.config import AgentConfig
 
 
 def uniform_init(limit: float):
@@ -41,8 +40,8 @@ class Actor(nn.Module):
     """Deterministic policy mu(obs) in [-1, 1]^action_size."""
 
     action_size: int
-    hidden: Sequence[int] = (400, 300)
-    final_init: float = 5e-3
+    hidden: Sequence[int]
+    final_init: float
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:  # (..., obs_dim) -> (..., action_size)
@@ -56,11 +55,13 @@ class Actor(nn.Module):
 
 class Critic(nn.Module):
     """Q(obs, action): observation path and action path, added, ReLU, linear output; with
-    `layer_norm`, a LayerNorm before each ReLU."""
+    `layer_norm`, a LayerNorm before each ReLU. `num_outputs` None gives one value per input
+    (..., ); an int gives that many, (..., num_outputs) (a distributional critic's logits)."""
 
-    hidden: Sequence[int] = (400, 300)
-    final_init: float = 5e-3
+    hidden: Sequence[int]
+    final_init: float
     layer_norm: bool = False
+    num_outputs: Optional[int] = None
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:  # (..., obs), (..., act) -> (...)
@@ -73,15 +74,17 @@ class Critic(nn.Module):
         a = fan_in_dense(last, action.shape[-1], "action")(action)
         h = nn.relu(norm(f"norm_{len(inner)}")(x + a))
         limit = self.final_init
-        q = nn.Dense(1, kernel_init=uniform_init(limit), bias_init=uniform_init(limit), name="out")(h)
-        return q[..., 0]
+        q = nn.Dense(self.num_outputs or 1, kernel_init=uniform_init(limit), bias_init=uniform_init(limit),
+                     name="out")(h)
+        return q if self.num_outputs else q[..., 0]
 
 
-def make_networks(agent: AgentConfig, action_size: int):
-    """(actor, critic) modules sized by the config."""
+def make_networks(agent, action_size: int, critic_outputs: Optional[int] = None):
+    """(actor, critic) modules sized by `agent` (a `bipedjax.learners.AgentConfig`); the
+    critic with `critic_outputs` outputs (`Critic.num_outputs`)."""
     actor = Actor(action_size=action_size, hidden=tuple(agent.actor_hidden), final_init=agent.actor_final_init)
     critic = Critic(hidden=tuple(agent.critic_hidden), final_init=agent.critic_final_init,
-                    layer_norm=agent.critic_layer_norm)
+                    layer_norm=agent.critic_layer_norm, num_outputs=critic_outputs)
     return actor, critic
 
 

@@ -19,13 +19,12 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from bipedjax.config import ExplorationConfig
-
 
 class ActionNoise:
-    """Pure functions over the noise state x (..., action_size); the config is static."""
+    """Pure functions over the noise state x (..., action_size); the config (a
+    `bipedjax.config.ExplorationConfig`) is static."""
 
-    def __init__(self, cfg: ExplorationConfig, dt: float, action_size: int):
+    def __init__(self, cfg, dt: float, action_size: int):
         self.cfg = cfg
         self.dt = float(dt)
         self.action_size = action_size
@@ -46,11 +45,20 @@ class ActionNoise:
         """Zero the state of the envs whose episode just started (`first`: (num_envs,) bool)."""
         return jnp.where(first[:, None], 0.0, x)
 
+    def env_sigmas(self, sigma: jax.Array, num_envs: int) -> jax.Array:
+        """Each env's std: sigma, or with `env_sigma_range` (low, high) the envs' evenly spread
+        stds, scaled by the same decay as sigma; (num_envs, 1)."""
+        low, high = self.cfg.env_sigma_range
+        spread = jnp.linspace(low, high, num_envs, dtype=jnp.float32) / jnp.float32(self.cfg.sigma)
+        return (sigma * spread)[:, None]
+
     def sample(self, x: jax.Array, key: jax.Array, sigma: jax.Array):
         """One noise step: returns (new state, noise to add to the action), both like x."""
         cfg = self.cfg
         if cfg.noise == "none":
             return x, jnp.zeros_like(x)
+        if cfg.env_sigma_range:
+            sigma = self.env_sigmas(sigma, x.shape[0])
         eps = jax.random.normal(key, x.shape, x.dtype)
         if cfg.noise == "gaussian":
             return x, sigma * eps

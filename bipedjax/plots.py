@@ -1,23 +1,23 @@
 """The evaluation's figures (PNG, matplotlib's Agg renderer): the paper's Figs. 5-13 and a gait
 diagram, from a run's training log (`bipedjax.runlog.read_training_log`) and recorded rollouts
-(`bipedjax.rollout.Rollout`). Each function writes one figure to `path` and returns the path.
+(`bipedjax.rollout.Rollout`). Each `plot_*` function writes one figure to `path` and returns the
+path; `evaluation_figures` writes the whole set that evaluate.py makes (`FIGURES`).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Dict, Sequence
+from typing import Dict, List, Sequence, Tuple
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from bipedjax.analysis import JOINTS, SIDES, euler_zyx, mechanical_work, running_average, torque_energy
-from bipedjax.config import GaitConfig
-from bipedjax.gait import GAIT_CLASSES, OTHER, foot_contacts, touchdowns
+from bipedjax.eval_stats import JOINTS, SIDES, euler_zyx, mechanical_work, running_average, torque_energy
+from bipedjax.gait import GAIT_CLASSES, OTHER, GaitConfig, foot_contacts, touchdowns
 from bipedjax.rollout import Rollout
-from bipedjax.runlog import AVERAGE_WINDOW
+from bipedjax.runlog import AVERAGE_WINDOW, read_records, read_training_log
 
 CLASS_COLORS = {"res1": "tab:red", "res2": "tab:blue", "res3": "tab:orange", "res4": "tab:green",
                 OTHER: "tab:gray"}
@@ -234,3 +234,45 @@ def plot_eval_curve(evals: Sequence[Dict], path: Path) -> Path:
     ax.legend(loc="lower right")
     ax.set_title("Evaluation inside training: time to walk")
     return _save(fig, path)
+
+
+FIGURES = {
+    "fig05_training_reward.png": "training episode reward and average reward (from metrics.jsonl)",
+    "fig06_reward_q0.png": "training episode reward vs the critic's Q0",
+    "fig07_joint_torques.png": "joint torques of the right and left leg, one episode",
+    "fig08_torque_energy.png": "torque energy and mechanical work per leg over time",
+    "fig09_translations.png": "torso X / Y / Z over time (the paper's Figs. 9 and 12)",
+    "fig13_orientation.png": "torso roll / pitch / yaw over time",
+    "gait_contacts.png": "foot contact timeline (gait diagram)",
+    "eval_curve.png": "time to walk: the in-training evaluations against wall-clock time",
+    "fig11_reward_by_gait.png": "evaluation episode rewards by gait class (res1..res4)",
+}
+"""The figures of an evaluation, by file name."""
+
+
+def evaluation_figures(r: Rollout, gaits: Sequence[Dict], rewards: np.ndarray, run_dir: Path, out: Path, e: int,
+                       gait_cfg: GaitConfig) -> Tuple[List[Path], Dict[str, str]]:
+    """Write `FIGURES` to `out`: the training figures from `run_dir`'s log, the per-episode ones
+    for episode e of `r`. Returns (written paths, {figure: why it was skipped})."""
+    written, skipped = [], {}
+    log_path = Path(run_dir) / "metrics.jsonl"
+    log = read_training_log(log_path) if log_path.is_file() else None
+    if log is None or log["episode"].size == 0:
+        why = f"no training episodes in {log_path}" if log is not None else f"no training log at {log_path}"
+        skipped["fig05_training_reward.png"] = skipped["fig06_reward_q0.png"] = why
+    else:
+        written.append(plot_training_reward(log, out / "fig05_training_reward.png"))
+        written.append(plot_reward_vs_q0(log, out / "fig06_reward_q0.png"))
+    evals = read_records(log_path, "eval") if log_path.is_file() else []
+    if evals:
+        written.append(plot_eval_curve(evals, out / "eval_curve.png"))
+    else:
+        skipped["eval_curve.png"] = f"no in-training evaluations in {log_path} (train with --eval-interval)"
+    note = f" ({gaits[e]['class']}, reward {rewards[e]:.2f})"
+    written.append(plot_joint_torques(r, e, out / "fig07_joint_torques.png", note))
+    written.append(plot_torque_energy(r, e, out / "fig08_torque_energy.png", note))
+    written.append(plot_translations(r, e, out / "fig09_translations.png", note))
+    written.append(plot_orientation(r, e, out / "fig13_orientation.png", note))
+    written.append(plot_contact_timeline(r, e, gait_cfg, out / "gait_contacts.png", note))
+    written.append(plot_reward_by_gait(rewards, [g["class"] for g in gaits], out / "fig11_reward_by_gait.png"))
+    return written, skipped

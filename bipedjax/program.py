@@ -5,8 +5,9 @@
 
   init(keys)  keys (num_seeds, 2) uint32 -> TrainState, every leaf with a leading seed axis
   chunk(ts)   -> (ts, ChunkMetrics): a lax.scan over `train.chunk_iterations` iterations of
-              1. act in all envs: mu(obs) + exploration noise (OU reset at each episode start), or
-                 uniform random actions while the buffer holds fewer than `warmup_steps`,
+              1. act in all envs: the learner's `explore` (by default mu(obs) + the configured
+                 action noise, OU reset at each episode start), or uniform random actions while
+                 the buffer holds fewer than `warmup_steps`,
               2. step all envs (auto-reset),
               3. insert the num_envs transitions (next_obs = the true final obs; done =
                  termination only, so time-limit truncations are bootstrapped),
@@ -15,9 +16,10 @@
               The seeds are vmapped inside the scan (PureJaxRL's seed vmap, one program for all);
               the carry is donated, so the replay buffer is updated in place.
 
-The learner is any `bipedjax.learner.Learner`; `make_learner` builds the one `agent.algo` names.
-Its update metrics pass through `ChunkMetrics.update` whatever their names. The host loop
-around the chunks (logs, checkpoints, resume) is `bipedjax.trainer`.
+The learner is any `bipedjax.learner.Learner`; `bipedjax.learners.make_learner` builds the one
+`agent.algo` names. Its explore and update metrics pass through `ChunkMetrics.explore` and
+`.update` whatever their names. The host loop around the chunks (logs, checkpoints, resume) is
+`bipedjax.trainer`.
 """
 
 from __future__ import annotations
@@ -29,23 +31,18 @@ import jax.numpy as jnp
 from flax import struct
 
 from bipedjax.config import Config
-from bipedjax.ddpg import DDPG
 from bipedjax.env import BipedEnv, State
 from bipedjax.learner import Learner
-from bipedjax.noise import ActionNoise
+from bipedjax.learners import make_learner
 from bipedjax.replay import ReplayBuffer, ReplayState, Transition
 from bipedjax.rewards import MIRROR_ODD_TERMS, reward_scales
 from bipedjax.robot import ACTION_SIZE
 from bipedjax.task import OBS_SIZE, mirror_action, mirror_obs
-from bipedjax.td3 import TD3
-
-LEARNERS = {"ddpg": DDPG, "td3": TD3}
-"""The learners by `agent.algo` name."""
 
 
-def make_learner(config: Config) -> Learner:
+def biped_learner(config: Config) -> Learner:
     """The learner that `config.agent.algo` names, sized for the biped."""
-    return LEARNERS[config.agent.algo](config.agent, OBS_SIZE, ACTION_SIZE)
+    return make_learner(config, OBS_SIZE, ACTION_SIZE)
 
 
 @struct.dataclass
@@ -54,7 +51,7 @@ class TrainState:
 
     agent: Any  # the learner's state
     env_state: State  # batched over envs: obs (num_envs, obs_dim), ...
-    noise: jax.Array  # (num_envs, action_dim) OU state
+    noise: Any  # the learner's exploration state, (num_envs, ...) leaves (default: the OU state)
     replay: ReplayState
     episode_return: jax.Array  # (num_envs,) return so far of each env's current episode
     episode_q0: jax.Array  # (num_envs,) Q(s0, mu(s0)) of each env's current episode
@@ -74,7 +71,7 @@ class ChunkMetrics:
     reward: jax.Array  # (K, S) mean step reward over envs
     terms: Dict[str, jax.Array]  # reward/<term>: (K, S) means over envs
     nonfinite_resets: jax.Array  # (K, S) count over envs
-    sigma: jax.Array  # (K, S) exploration sigma
+    explore: Dict[str, jax.Array]  # the learner's exploration metrics (noise/sigma): (K, S)
     update: Dict[str, jax.Array]  # the learner's metrics: (K, S) means over the iteration's updates (0 in warm-up)
     learning: jax.Array  # (K,) bool, updates ran
 
@@ -85,7 +82,6 @@ class TrainFns(NamedTuple):
     env: BipedEnv
     learner: Learner
     buffer: ReplayBuffer
-    noise: ActionNoise
 
 
 def mirror_transition(t: Transition) -> Transition:
@@ -118,8 +114,7 @@ def make_train(config: Config, learner: Learner = None) -> TrainFns:
     env = BipedEnv(config)
     num_envs = cfg_t.num_envs
     obs_size, action_size = env.observation_size, env.action_size
-    learner = learner if learner is not None else make_learner(config)
-    noise = ActionNoise(config.exploration, env.dt, action_size)
+    learner = learner if learner is not None else biped_learner(config)
     odd_scales = mirror_odd_scales(config)
     example = Transition(
         obs=jnp.zeros(obs_size, jnp.float32), action=jnp.zeros(action_size, jnp.float32),
@@ -136,7 +131,7 @@ def make_train(config: Config, learner: Learner = None) -> TrainFns:
         return TrainState(
             agent=learner.init(key_agent),
             env_state=jax.vmap(env.reset)(jax.random.split(key_env, num_envs)),
-            noise=noise.init(num_envs),
+            noise=learner.explore_init(num_envs),
             replay=buffer.init(),
             episode_return=zeros,
             episode_q0=zeros,
@@ -167,11 +162,11 @@ def make_train(config: Config, learner: Learner = None) -> TrainFns:
         obs = env_state.obs  # (num_envs, obs_dim)
         first = env_state.info["step"] == 0  # (num_envs,) an episode starts with this obs
 
-        mu = learner.policy(learner.policy_params(ts.agent), obs)  # (num_envs, action_dim)
-        sigma = noise.sigma(ts.iteration)
-        noise_state, eps = noise.sample(noise.reset(ts.noise, first), key_noise, sigma)
-        random_action = jax.random.uniform(key_random, mu.shape, jnp.float32, -1.0, 1.0)
-        action = jnp.where(learning, jnp.clip(mu + eps, -1.0, 1.0), random_action)
+        explored, noise_state, explore_metrics = learner.explore(ts.agent, ts.noise, obs, first, ts.iteration,
+                                                                 key_noise)  # (num_envs, action_dim)
+        random_action = jax.random.uniform(key_random, explored.shape, jnp.float32, -1.0, 1.0)
+        action = jnp.where(learning, explored, random_action)
+        mu = learner.policy(learner.policy_params(ts.agent), obs)
         q_now = learner.critic_value(ts.agent, obs, mu)  # (num_envs,)
         episode_q0 = jnp.where(first, q_now, ts.episode_q0)
 
@@ -198,7 +193,7 @@ def make_train(config: Config, learner: Learner = None) -> TrainFns:
             reward=jnp.mean(next_state.reward),
             terms={k: jnp.mean(v) for k, v in next_state.metrics.items() if k.startswith("reward/")},
             nonfinite_resets=jnp.sum(next_state.metrics["env/nonfinite_resets"]),
-            sigma=sigma,
+            explore=explore_metrics,
             update=update_metrics,
         )
         ts = TrainState(
@@ -220,4 +215,4 @@ def make_train(config: Config, learner: Learner = None) -> TrainFns:
     return TrainFns(
         init=jax.jit(jax.vmap(init_one)),
         chunk=jax.jit(chunk, donate_argnums=0),
-        env=env, learner=learner, buffer=buffer, noise=noise)
+        env=env, learner=learner, buffer=buffer)

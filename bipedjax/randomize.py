@@ -20,7 +20,7 @@ as in MuJoCo Playground's randomizers: they only soften the constraints slightly
 
 from __future__ import annotations
 
-from typing import Any, Dict, NamedTuple, Optional
+from typing import Dict
 
 import jax
 import jax.numpy as jnp
@@ -29,6 +29,7 @@ import numpy as np
 from flax import struct
 
 from bipedjax.config import NOISE_KINDS, RandomizeConfig
+from bipedjax.robot import Nominal, leg_geometry
 
 KINDS = NOISE_KINDS
 POSE_KINDS = ("leg_length", "foot_size", "torso_size")
@@ -54,55 +55,6 @@ class PhysicsParams:
     def nominal(cls) -> "PhysicsParams":
         one = jnp.ones((), jnp.float32)
         return cls(*([one] * 8))
-
-
-class Nominal(NamedTuple):
-    """The nominal model's values that the noise scales, and where they live (static numpy)."""
-
-    torso_body: int
-    thigh_bodies: np.ndarray  # (2,) right, left
-    shank_bodies: np.ndarray
-    foot_bodies: np.ndarray
-    torso_geom: int
-    thigh_geoms: np.ndarray
-    shank_geoms: np.ndarray
-    foot_geoms: np.ndarray
-    body_pos: np.ndarray  # (nbody, 3)
-    body_ipos: np.ndarray
-    body_mass: np.ndarray
-    body_inertia: np.ndarray
-    geom_pos: np.ndarray  # (ngeom, 3)
-    geom_size: np.ndarray
-    pair_solref: np.ndarray  # (npair, 2)
-    pair_friction: np.ndarray  # (npair, 5)
-
-
-def nominal_from_model(m: mujoco.MjModel) -> Nominal:
-    def body(name):
-        return mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)
-
-    def geom(name):
-        return mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)
-
-    sides = ("right", "left")
-    return Nominal(
-        torso_body=body("torso"),
-        thigh_bodies=np.array([body(f"{s}_thigh") for s in sides]),
-        shank_bodies=np.array([body(f"{s}_shank") for s in sides]),
-        foot_bodies=np.array([body(f"{s}_foot") for s in sides]),
-        torso_geom=geom("torso"),
-        thigh_geoms=np.array([geom(f"{s}_thigh") for s in sides]),
-        shank_geoms=np.array([geom(f"{s}_shank") for s in sides]),
-        foot_geoms=np.array([geom(f"{s}_foot") for s in sides]),
-        body_pos=m.body_pos.copy(),
-        body_ipos=m.body_ipos.copy(),
-        body_mass=m.body_mass.copy(),
-        body_inertia=m.body_inertia.copy(),
-        geom_pos=m.geom_pos.copy(),
-        geom_size=m.geom_size.copy(),
-        pair_solref=m.pair_solref.copy(),
-        pair_friction=m.pair_friction.copy(),
-    )
 
 
 def sample_params(key: jax.Array, cfg: RandomizeConfig) -> PhysicsParams:
@@ -194,27 +146,6 @@ def model_fields(nominal: Nominal, p: PhysicsParams) -> Dict[str, jax.Array]:
     }
 
 
-class LegGeometry(NamedTuple):
-    """The lengths that place the feet (m): each a scalar, numpy for the nominal robot."""
-
-    thigh: Any  # hip to knee
-    shank: Any  # knee to ankle
-    foot: Any  # ankle to sole
-    hip_drop: Any  # torso centre down to the hip joints
-
-
-def leg_geometry(nominal: Nominal, p: Optional[PhysicsParams] = None) -> LegGeometry:
-    """The leg's lengths of the nominal model, or under the factors `p`."""
-    n = nominal
-    thigh = -n.body_pos[n.shank_bodies[0], 2]
-    shank = -n.body_pos[n.foot_bodies[0], 2]
-    foot = -(n.geom_pos[n.foot_geoms[0], 2] - n.geom_size[n.foot_geoms[0], 2])
-    hip_drop = -n.body_pos[n.thigh_bodies[0], 2]
-    if p is None:
-        return LegGeometry(thigh, shank, foot, hip_drop)
-    return LegGeometry(thigh * p.thigh_length, shank * p.shank_length, foot * p.foot_size, hip_drop * p.torso_size)
-
-
 def initial_torso_height(nominal: Nominal, p: PhysicsParams, knee_angle_half) -> jax.Array:
     """Torso-centre height that puts the flat feet's soles on the floor.
 
@@ -228,13 +159,15 @@ def initial_torso_height(nominal: Nominal, p: PhysicsParams, knee_angle_half) ->
 
 def scale_params(params: PhysicsParams, scale: Dict[str, float]) -> PhysicsParams:
     """The drawn factors times `scale` ({kind: factor}, kinds in SCALABLE_KINDS): conditions not
-    seen in training (evaluate.py's physics.<kind>=<factor>)."""
+    seen in training (evaluate.py's physics.<kind>=<factor>). Factors are numbers > 0, or traced
+    float32 scalars (an input of a compiled rollout)."""
     for kind, factor in scale.items():
         if kind not in SCALABLE_KINDS:
             raise ValueError(f"cannot scale physics parameter {kind!r}; choose from {', '.join(SCALABLE_KINDS)}")
-        if not (isinstance(factor, (int, float)) and np.isfinite(factor) and factor > 0):
+        if not isinstance(factor, jax.Array) and not (isinstance(factor, (int, float)) and np.isfinite(factor)
+                                                      and factor > 0):
             raise ValueError(f"physics scale {kind}={factor!r} must be a number > 0")
-    return params.replace(**{k: getattr(params, k) * jnp.float32(v) for k, v in scale.items()})
+    return params.replace(**{k: getattr(params, k) * jnp.asarray(v, jnp.float32) for k, v in scale.items()})
 
 
 def write_model_fields(mj_model: mujoco.MjModel, fields: Dict[str, jax.Array]) -> None:

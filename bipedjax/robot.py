@@ -1,5 +1,6 @@
-"""The robot itself: its MJCF model with the run's physics settings, its actuated joints, and the
-orientation of its torso. Pure facts of the model, below everything that defines the task.
+"""The robot itself: its MJCF model with the run's physics settings, its actuated joints, its
+nominal dimensions and leg geometry, and the orientation of its torso. Pure facts of the model,
+below everything that defines the task.
 
 Everything above this module (rewards, parameter noise, the task, both engines) reads the robot
 through these functions, so the model file is parsed and interpreted in one place.
@@ -7,7 +8,7 @@ through these functions, so the model file is parsed and interpreted in one plac
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax.numpy as jnp
 import mujoco
@@ -68,3 +69,74 @@ def euler_zyx(quat: jnp.ndarray) -> jnp.ndarray:
     pitch = jnp.arcsin(jnp.clip(2 * (w * y - z * x), -1.0, 1.0))
     roll = jnp.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
     return jnp.stack([yaw, pitch, roll])
+
+
+class Nominal(NamedTuple):
+    """The nominal model's values that the noise scales, and where they live (static numpy)."""
+
+    torso_body: int
+    thigh_bodies: np.ndarray  # (2,) right, left
+    shank_bodies: np.ndarray
+    foot_bodies: np.ndarray
+    torso_geom: int
+    thigh_geoms: np.ndarray
+    shank_geoms: np.ndarray
+    foot_geoms: np.ndarray
+    body_pos: np.ndarray  # (nbody, 3)
+    body_ipos: np.ndarray
+    body_mass: np.ndarray
+    body_inertia: np.ndarray
+    geom_pos: np.ndarray  # (ngeom, 3)
+    geom_size: np.ndarray
+    pair_solref: np.ndarray  # (npair, 2)
+    pair_friction: np.ndarray  # (npair, 5)
+
+
+def nominal_from_model(m: mujoco.MjModel) -> Nominal:
+    def body(name):
+        return mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)
+
+    def geom(name):
+        return mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)
+
+    sides = ("right", "left")
+    return Nominal(
+        torso_body=body("torso"),
+        thigh_bodies=np.array([body(f"{s}_thigh") for s in sides]),
+        shank_bodies=np.array([body(f"{s}_shank") for s in sides]),
+        foot_bodies=np.array([body(f"{s}_foot") for s in sides]),
+        torso_geom=geom("torso"),
+        thigh_geoms=np.array([geom(f"{s}_thigh") for s in sides]),
+        shank_geoms=np.array([geom(f"{s}_shank") for s in sides]),
+        foot_geoms=np.array([geom(f"{s}_foot") for s in sides]),
+        body_pos=m.body_pos.copy(),
+        body_ipos=m.body_ipos.copy(),
+        body_mass=m.body_mass.copy(),
+        body_inertia=m.body_inertia.copy(),
+        geom_pos=m.geom_pos.copy(),
+        geom_size=m.geom_size.copy(),
+        pair_solref=m.pair_solref.copy(),
+        pair_friction=m.pair_friction.copy(),
+    )
+
+
+class LegGeometry(NamedTuple):
+    """The lengths that place the feet (m): each a scalar, numpy for the nominal robot."""
+
+    thigh: Any  # hip to knee
+    shank: Any  # knee to ankle
+    foot: Any  # ankle to sole
+    hip_drop: Any  # torso centre down to the hip joints
+
+
+def leg_geometry(nominal: Nominal, p=None) -> LegGeometry:
+    """The leg's lengths of the nominal model, or under the dimension factors of `p` (a
+    `bipedjax.randomize.PhysicsParams`: thigh_length, shank_length, foot_size, torso_size)."""
+    n = nominal
+    thigh = -n.body_pos[n.shank_bodies[0], 2]
+    shank = -n.body_pos[n.foot_bodies[0], 2]
+    foot = -(n.geom_pos[n.foot_geoms[0], 2] - n.geom_size[n.foot_geoms[0], 2])
+    hip_drop = -n.body_pos[n.thigh_bodies[0], 2]
+    if p is None:
+        return LegGeometry(thigh, shank, foot, hip_drop)
+    return LegGeometry(thigh * p.thigh_length, shank * p.shank_length, foot * p.foot_size, hip_drop * p.torso_size)

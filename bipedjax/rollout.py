@@ -26,8 +26,8 @@ import numpy as np
 from bipedjax.config import Config
 from bipedjax.env import BipedEnv
 from bipedjax.gym import BipedGymEnv
-from bipedjax.randomize import PhysicsParams, leg_geometry, scale_params
-from bipedjax.robot import sole_heights
+from bipedjax.randomize import SCALABLE_KINDS, PhysicsParams, scale_params
+from bipedjax.robot import leg_geometry, sole_heights
 from bipedjax.task import Task
 
 PolicyFn = Callable[[Any], Any]
@@ -136,7 +136,8 @@ class MjxRollout:
     All episodes step together, the vmapped env in a jitted while loop that records every step
     and stops when every episode has ended, or at the full length. The env must be built with
     `auto_reset=False` (a training env would start a new episode in the state the episode ended
-    in). `param_scale` is fixed for the program.
+    in). The physics scales ({kind: factor} of `SCALABLE_KINDS`; default `param_scale`) are an
+    input of the program, so one compiled rollout serves every scale.
     """
 
     def __init__(self, env: BipedEnv, apply: Callable[[Any, jax.Array], jax.Array],
@@ -148,7 +149,6 @@ class MjxRollout:
         steps = env.episode_steps
         joints = env.task.layout.joint_qvel
         feet = env.task.nominal.foot_geoms
-        scale = self.param_scale
 
         def record_of(state):
             d = state.pipeline_state
@@ -159,7 +159,7 @@ class MjxRollout:
                 "foot_pos": d.geom_xpos[:, feet], "foot_mat": d.geom_xmat[:, feet].reshape(-1, 2, 9),
             }
 
-        def run(actor_params, keys):
+        def run(actor_params, keys, scale):
             first = jax.vmap(env.reset)(keys)
             first = first.replace(info={**first.info, "params": scale_params(first.info["params"], scale)})
             shapes = jax.eval_shape(record_of, first)
@@ -182,8 +182,11 @@ class MjxRollout:
 
         self.program = jax.jit(run)
 
-    def __call__(self, actor_params, keys: jax.Array) -> Rollout:
-        qpos0, qvel0, params, rec = jax.device_get(self.program(actor_params, keys))
+    def __call__(self, actor_params, keys: jax.Array, param_scale: Optional[Dict[str, float]] = None) -> Rollout:
+        scale = {**dict.fromkeys(SCALABLE_KINDS, 1.0), **(self.param_scale if param_scale is None else param_scale)}
+        scale_params(PhysicsParams.nominal(), scale)  # refuses unknown kinds and bad factors here, on the host
+        scale = {kind: jnp.float32(factor) for kind, factor in scale.items()}
+        qpos0, qvel0, params, rec = jax.device_get(self.program(actor_params, keys, scale))
         rec = {k: np.swapaxes(np.asarray(v), 0, 1) for k, v in rec.items()}  # (E, T, ...); unwritten steps 0
         return _make_rollout(self.env.task, qpos0, qvel0, rec, _params_dicts(params, keys.shape[0]))
 

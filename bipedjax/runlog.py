@@ -27,7 +27,8 @@ over all envs when it was written). Kinds:
                                         TD loss; losses/actor, -mean Q, L2 excluded; q/mean;
                                         q/target), means over the interval's updates (null in
                                         warm-up)
-        noise/sigma                     the exploration sigma at the end of the interval
+        <the learner's explore metrics> their values at the end of the interval (the default
+                                        exploration: noise/sigma, the action noise's sigma)
         train/learning                  updates ran at the end of the interval
         env/nonfinite_resets            blown-up physics resets in the interval
         sps/agent, sps/physics, sps/updates
@@ -37,7 +38,7 @@ over all envs when it was written). Kinds:
         sys/rss_mb                      the process's resident memory
   {"kind": "eval", "step", "time", "wall_seconds", "eval/<metric>"..., "eval/best"}
       one per evaluation inside training (`train.eval_interval`; the metrics: see
-      bipedjax/evaluation.py): "wall_seconds" is the run's training wall-clock time so far,
+      bipedjax/eval_training.py): "wall_seconds" is the run's training wall-clock time so far,
       compiles and evaluations included, continued over resumes (against it, eval/walk_fraction
       is the time-to-walk curve); "eval/best" whether this evaluation's score is the run's best so
       far (its checkpoint is then in <run dir>/best/).
@@ -124,7 +125,7 @@ class RunLog:
                 self.writer.add_scalar("episode/reward", reward, self.episodes)
                 self.writer.add_scalar("episode/average_reward", self.average_reward, self.episodes)
                 self.writer.add_scalar("episode/q0", q0, self.episodes)
-        self.interval_steps.append({k: m[k] for k in ("reward", "terms", "nonfinite_resets", "sigma", "update",
+        self.interval_steps.append({k: m[k] for k in ("reward", "terms", "nonfinite_resets", "explore", "update",
                                                       "learning")})
 
     def log(self, step: int, iteration: int, extra: Dict[str, Any]) -> Dict[str, Any]:
@@ -148,11 +149,12 @@ class RunLog:
         if chunks:
             for term in chunks[0]["terms"]:
                 record[term] = float(np.mean(np.concatenate([c["terms"][term] for c in chunks])))
+            for name in chunks[0]["explore"]:  # the learner's exploration metrics, at the interval's end
+                record[name] = float(np.asarray(chunks[-1]["explore"][name])[-1])
             for name in chunks[0]["update"]:  # the learner's own metrics, whatever they are
                 values = np.concatenate([c["update"][name] for c in chunks])[learning]
                 record[name] = float(np.mean(values)) if values.size else None
         record.update({
-            "noise/sigma": float(cat("sigma")[-1]) if chunks else None,
             "train/learning": bool(learning[-1]) if learning.size else False,
             "env/nonfinite_resets": int(np.sum(cat("nonfinite_resets"))),
             **extra,

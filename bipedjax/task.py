@@ -28,9 +28,9 @@ import numpy as np
 
 from bipedjax import rewards
 from bipedjax.config import Config
-from bipedjax.randomize import (PhysicsParams, initial_torso_height, leg_geometry, model_fields, nominal_from_model,
-                                sample_params, write_model_fields)
-from bipedjax.robot import ACTION_SIZE, JOINT_NAMES, Layout, euler_zyx, load_model, make_layout, sole_heights
+from bipedjax.randomize import PhysicsParams, initial_torso_height, model_fields, sample_params, write_model_fields
+from bipedjax.robot import (ACTION_SIZE, JOINT_NAMES, Layout, euler_zyx, leg_geometry, load_model, make_layout,
+                            nominal_from_model, sole_heights)
 
 OBS_NAMES = (
     ("y", "zhat", "vx", "vy", "vz", "yaw", "pitch", "roll", "yaw_rate", "pitch_rate", "roll_rate")

@@ -19,16 +19,37 @@ would become a select that computes the actor step every time. `key` draws the s
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Callable, Tuple
 
 import jax
 import jax.numpy as jnp
 
+from bipedjax.checks import check, int_at_least, nonnegative
 from bipedjax.ddpg import DDPG, AgentState
 from bipedjax.learner import Metrics, update_key
 from bipedjax.replay import Transition
 
 NUM_CRITICS = 2
+
+
+@dataclass(frozen=True)
+class TD3Config:
+    """TD3's own settings (`config.algos.td3`; the rest are the shared `config.agent`)."""
+
+    policy_delay: int = 2
+    """Critic updates per actor update; the target networks move with the actor (MathWorks'
+    PolicyUpdateFrequency and TargetUpdateFrequency, 2). It must divide updates_per_step."""
+    target_noise: float = 0.2
+    """Std of the Gaussian noise added to the target actor's action in the critic target
+    (target policy smoothing; MathWorks 0.2)."""
+    target_noise_clip: float = 0.5
+    """The smoothing noise is clipped to +-this before it is added (MathWorks 0.5)."""
+
+    def validate(self) -> None:
+        int_at_least("algos.td3.policy_delay", self.policy_delay, 1)
+        nonnegative("algos.td3.target_noise", self.target_noise)
+        nonnegative("algos.td3.target_noise_clip", self.target_noise_clip)
 
 
 def first_critic(critic_params):
@@ -39,21 +60,27 @@ def first_critic(critic_params):
 class TD3(DDPG):
     """TD3 over `AgentState` with `critic_params` (and its target and Adam state) stacked (2, ...)."""
 
-    def init(self, key: jax.Array) -> AgentState:
-        key_actor, key_critic = jax.random.split(key)
-        obs = jnp.zeros((1, self.obs_size), jnp.float32)
-        action = jnp.zeros((1, self.action_size), jnp.float32)
-        actor_params = self.actor.init(key_actor, obs)
-        critic_params = jax.vmap(lambda k: self.critic.init(k, obs, action))(jax.random.split(key_critic, NUM_CRITICS))
-        return AgentState(
-            actor_params=actor_params,
-            critic_params=critic_params,
-            target_actor_params=actor_params,
-            target_critic_params=critic_params,
-            actor_opt_state=self.actor_opt.init(actor_params),
-            critic_opt_state=jax.vmap(self.critic_opt.init)(critic_params),
-            updates=jnp.zeros((), jnp.int32),
-        )
+    name = "td3"
+    settings = ("td3",)
+
+    def __init__(self, config, obs_size: int, action_size: int):
+        self.td3 = config.algos.td3
+        super().__init__(config, obs_size, action_size)
+
+    @classmethod
+    def check_config(cls, config) -> None:
+        # `learn` scans groups of policy_delay critic updates and one actor update, so an
+        # iteration's updates come in whole groups.
+        delay = config.algos.td3.policy_delay
+        check(config.train.updates_per_step % delay == 0,
+              f"algos.td3.policy_delay ({delay}) must divide train.updates_per_step "
+              f"({config.train.updates_per_step}) for {config.agent.algo}")
+
+    def init_critic(self, key: jax.Array, obs: jax.Array, action: jax.Array):
+        return jax.vmap(lambda k: self.critic.init(k, obs, action))(jax.random.split(key, NUM_CRITICS))
+
+    def init_critic_opt(self, critic_params):
+        return jax.vmap(self.critic_opt.init)(critic_params)
 
     def q_values(self, critic_params, obs: jax.Array, action: jax.Array) -> jax.Array:
         """Both critics: (2, ...)."""
@@ -67,7 +94,7 @@ class TD3(DDPG):
 
     def smoothed_target_action(self, target_actor_params, next_obs: jax.Array, key: jax.Array) -> jax.Array:
         """clip(mu'(s') + clip(N(0, sigma_t), -c, c), -1, 1)."""
-        cfg = self.cfg
+        cfg = self.td3
         action = self.policy(target_actor_params, next_obs)
         noise = jnp.clip(cfg.target_noise * jax.random.normal(key, action.shape, action.dtype),
                          -cfg.target_noise_clip, cfg.target_noise_clip)
@@ -87,10 +114,10 @@ class TD3(DDPG):
     def critic_update(self, state: AgentState, batch: Transition, key: jax.Array) -> Tuple[AgentState, Metrics]:
         """Both critics one step towards the same y."""
         target, gap = jax.lax.stop_gradient(self._target(state, batch, key))
-        critic_params, critic_opt_state, m = jax.vmap(self.critic_step, in_axes=(0, 0, None, None))(
-            state.critic_params, state.critic_opt_state, target, batch)
-        metrics = {"losses/critic": jnp.mean(m["losses/critic"]), "q/mean": m["q/mean"][0],
-                   "q/mean_2": m["q/mean"][1], "q/target": m["q/target"][0], "q/target_gap": gap}
+        critic_params, critic_opt_state, stats = jax.vmap(self.critic_step, in_axes=(0, 0, None, None))(
+            state.critic_params, state.critic_opt_state, target, batch)  # stats: (2,) each
+        metrics = {"losses/critic": jnp.mean(stats.td_loss), "q/mean": stats.q_mean[0],
+                   "q/mean_2": stats.q_mean[1], "q/target": stats.target_mean[0], "q/target_gap": gap}
         return state.replace(critic_params=critic_params, critic_opt_state=critic_opt_state,
                              updates=state.updates + 1), metrics
 
@@ -102,7 +129,7 @@ class TD3(DDPG):
         def skip_actor(state, batch):
             return state, {"losses/actor": jnp.full((), jnp.nan, jnp.float32)}
 
-        state, actor_metrics = jax.lax.cond(state.updates % self.cfg.policy_delay == 0,
+        state, actor_metrics = jax.lax.cond(state.updates % self.td3.policy_delay == 0,
                                             self.actor_update, skip_actor, state, batch)
         return state, {**critic_metrics, **actor_metrics}
 
@@ -110,7 +137,7 @@ class TD3(DDPG):
         """len(keys) updates (a multiple of policy_delay) as groups of policy_delay critic steps,
         the last one's minibatch also serving the actor step. The same as calling `update`
         len(keys) times from an update count that policy_delay divides."""
-        delay = self.cfg.policy_delay
+        delay = self.td3.policy_delay
         if keys.shape[0] % delay:
             raise ValueError(f"TD3.learn needs a multiple of policy_delay ({delay}) updates, got {keys.shape[0]}")
 

@@ -27,8 +27,10 @@ import numpy as np
 from tqdm import tqdm
 
 from bipedjax import checkpoint
-from bipedjax.config import HOST_FIELDS, Config, run_dirs, to_dict
-from bipedjax.evaluation import Evaluator
+from bipedjax.checkpoint import run_dirs
+from bipedjax.config import HOST_FIELDS, Config
+from bipedjax.config_io import to_dict
+from bipedjax.eval_training import Evaluator
 from bipedjax.program import TrainFns, TrainState, make_train, seed_keys
 from bipedjax.runlog import RunLog
 

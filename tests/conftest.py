@@ -4,6 +4,10 @@ import os
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("MUJOCO_GL", "egl")
+# The tests' programs are tiny and compile far longer than they run: a lower LLVM optimization
+# level compiles them about a quarter faster (also in the command lines the tests start).
+if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
 
 
 import jax
@@ -31,7 +35,7 @@ def short_env() -> BatchedEnv:
 
 def with_fields(config, **paths):
     """A copy of `config` with nested fields replaced: with_fields(cfg, **{"env.fall_height": 0.2})."""
-    from bipedjax.config import replace_path
+    from bipedjax.config_io import replace_path
 
     for path, value in paths.items():
         config = replace_path(config, path, value)

@@ -1,8 +1,10 @@
 """The benchmark harness: `benchmarks/run.py --quick --json` runs and writes the promised fields.
 
 The whole quick run (every part, about two minutes on a quiet 2-core CPU) runs in a child
-process, as a user runs it. Also: the sphere-feet model of the solver sweep, and the table and
-plot writers on a synthetic result.
+process, as a user runs it; its figures are checked against what they come from (the raw seconds
+of each timed call, the replay buffer's array shapes, the env's own clock), not against each
+other. Also: the sphere-feet model of the solver sweep, the table and plot writers on a synthetic
+result, the sharding tables, and that the README lists every script.
 """
 
 import json
@@ -14,6 +16,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+
+pytestmark = pytest.mark.e2e  # the benchmarks, run as command lines in child processes
 
 REPO = Path(__file__).resolve().parent.parent
 BENCH = REPO / "benchmarks"
@@ -29,6 +33,44 @@ PHYSICS_ROW_FIELDS = (
 
 def _positive(x) -> bool:
     return isinstance(x, (int, float)) and np.isfinite(x) and x > 0
+
+
+def _median(xs) -> float:
+    return float(np.median(xs))
+
+
+def _physics_steps_per_agent_step() -> int:
+    """What one env step advances the env's own clock by, in physics steps: pipeline_state.time
+    after one `env.step` from a reset, over the model's timestep."""
+    import jax
+
+    from bipedjax import BipedEnv
+    from bipedjax.config import Config
+
+    env = BipedEnv(Config(), auto_reset=False)
+    state = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    after = jax.jit(env.step)(state, np.zeros(env.action_size, np.float32))
+    dt = float(after.pipeline_state.time) - float(state.pipeline_state.time)
+    steps = dt / float(env.task.mj_model.opt.timestep)
+    assert steps == pytest.approx(round(steps), abs=1e-3), steps
+    return int(round(steps))
+
+
+def _replay_array_bytes() -> tuple:
+    """(bytes, capacity) of the default training program's replay buffer, from the shapes of
+    the arrays its `init()` would allocate (`jax.eval_shape`: nothing is allocated)."""
+    import jax
+
+    from bipedjax import program
+    from bipedjax.config import Config
+
+    cfg = Config()
+    buffer = program.make_train(cfg).buffer
+    data = jax.eval_shape(buffer.init).data  # the transitions' arrays, without the two counters
+    leaves = jax.tree.leaves(data)
+    capacities = {x.shape[0] for x in leaves}
+    assert len(capacities) == 1, capacities
+    return sum(int(np.prod(x.shape)) * x.dtype.itemsize for x in leaves) * cfg.train.num_seeds, capacities.pop()
 
 
 def test_run_quick_writes_every_part_to_json_table_and_plots(tmp_path):
@@ -58,34 +100,58 @@ def test_run_quick_writes_every_part_to_json_table_and_plots(tmp_path):
     s = result["settings"]
     assert s["substeps"] == 5 and s["solver_iterations"] >= 1 and s["steps_per_call"] == common.QUICK_STEPS_PER_CALL
 
-    # physics: every line, and the ratios are ratios of the row's own figures
+    # physics: every line; each figure is the steps of a timed call over the median of its raw
+    # seconds (rounded to the microsecond in the JSON), physics steps are agent steps times what
+    # one env step advances the env's clock by
     (row,) = result["physics"]
-    assert row["num_envs"] == common.QUICK_NUM_ENVS[0]
+    assert row["num_envs"] == common.QUICK_NUM_ENVS[0] == s["num_envs"][0]
     for field in PHYSICS_ROW_FIELDS:
         assert field in row, field
         assert _positive(row[field]), (field, row[field])
-    assert row["env_agent_sps"] == pytest.approx(row["env_physics_sps"] / s["substeps"])
-    assert row["env_over_mujoco_c"] == pytest.approx(row["env_physics_sps"] / row["mujoco_c_physics_sps"])
-    assert len(row["env_seconds"]) == s["repeats"] >= 3
+    for line in ("bare_mjx", "env", "mujoco_c", "mujoco_c_1thread"):
+        assert len(row[f"{line}_seconds"]) == s["repeats"] >= 3, line
+    agent_steps = s["num_envs"][0] * s["steps_per_call"]
+    physics_per_agent = _physics_steps_per_agent_step()
+    assert s["substeps"] == physics_per_agent == 5
+    assert row["env_agent_sps"] == pytest.approx(agent_steps / _median(row["env_seconds"]), rel=1e-3)
+    for line in ("bare_mjx", "env", "mujoco_c"):
+        assert row[f"{line}_physics_sps"] == pytest.approx(
+            agent_steps * physics_per_agent / _median(row[f"{line}_seconds"]), rel=1e-3), line
+    # MuJoCo C runs the same physics steps: the ratio is one of the two lines' median seconds
+    assert row["env_over_mujoco_c"] == pytest.approx(
+        _median(row["mujoco_c_seconds"]) / _median(row["env_seconds"]), rel=1e-3)
 
     # compile, memory, training
     c = result["compile"]
     assert _positive(c["env_step_s"]) and _positive(c["training_chunk_s"])
     m = result["memory"]
     assert _positive(m["peak_rss_bytes"]) and m["replay_capacity"] == Config().train.replay_capacity
-    assert m["replay_bytes"] == m["replay_bytes_per_transition"] * m["replay_capacity"]
+    replay_bytes, replay_capacity = _replay_array_bytes()
+    assert m["replay_bytes"] == replay_bytes and m["replay_capacity"] == replay_capacity
     (t,) = result["training"]["rows"]
     for field in ("env_sps", "train_sps", "updates_per_s", "ratio", "train_compile_s"):
         assert _positive(t[field]), (field, t[field])
-    assert t["ratio"] == pytest.approx(t["train_sps"] / t["env_sps"])
-    assert t["updates_per_step"] == result["training"]["default_updates_per_step"]
+    # each figure from the raw seconds of the timed calls: a chunk of steps_per_call iterations
+    # of num_envs agent steps, updates_per_step (the default's) updates per iteration
+    assert t["updates_per_step"] == result["training"]["default_updates_per_step"] == Config().train.updates_per_step
+    assert t["iterations"] == s["steps_per_call"] and t["num_envs"] == s["num_envs"][0]
+    assert len(t["env_seconds"]) == len(t["train_seconds"]) == s["repeats"]
+    train_s, env_s = _median(t["train_seconds"]), _median(t["env_seconds"])
+    assert t["train_sps"] == pytest.approx(agent_steps / train_s)
+    assert t["env_sps"] == pytest.approx(agent_steps / env_s)
+    assert t["updates_per_s"] == pytest.approx(s["steps_per_call"] * Config().train.updates_per_step / train_s)
+    assert t["ratio"] == pytest.approx(env_s / train_s)
+    assert t["algo"] == result["training"]["default_algo"] == Config().agent.algo
     assert t["env_compile_s"] == row["env_compile_s"]  # the physics part's env program, not compiled again
 
-    # peers: ours and brax SAC trained and were evaluated; SB3 ran or says why not
+    # peers: ours (named after the learner it ran: the default) and brax SAC trained and were
+    # evaluated; SB3 ran or says why not
     out = result["peers"]
     for name in peers.PEERS:
         assert name in out, name
-    for name in ("bipedjax_ddpg", "brax_sac"):
+    assert out[peers.OURS]["settings"]["algo"] == Config().agent.algo  # the learner it trained
+    assert peers.OURS == "bipedjax_" + out[peers.OURS]["settings"]["algo"]
+    for name in (peers.OURS, "brax_sac"):
         r = out[name]
         assert "eval" in r, (name, r)
         assert r["agent_steps"] > 0 and _positive(r["agent_sps"]) and r["wall_s"] >= out["wall_budget_s"]
@@ -99,7 +165,8 @@ def test_run_quick_writes_every_part_to_json_table_and_plots(tmp_path):
     table = (tmp_path / "benchmark.md").read_text()
     for heading in ("Physics steps/s", "Compile", "Memory", "Training", "Peers"):
         assert f"## {heading}" in table, heading
-    assert "| brax_sac |" in table and "| num_envs |" in p.stdout  # the table is printed too
+    assert "| brax_sac |" in table and f"| {peers.OURS} |" in table and "| num_envs |" in p.stdout  # printed too
+    assert f"## Training ({Config().agent.algo.upper()}, default config)" in table
     for png in ("physics_scaling.png", "training_scaling.png"):
         assert (tmp_path / png).stat().st_size > 10_000, png
 
@@ -159,3 +226,26 @@ def test_peers_skip_sb3_with_a_message_when_it_is_not_installed():
     out = peers.run(quick=True, which=("sb3_ddpg", "sb3_td3"))
     assert "not installed" in out["sb3_ddpg"]["skipped"] and "peers" in out["sb3_td3"]["skipped"]
     assert "sb3_ddpg" in out["markdown"]
+
+
+def test_sharding_tables_from_the_committed_result():
+    """The merged sharding script's tables, from its committed JSON (both former scripts' runs)."""
+    import sharding
+
+    result = json.loads((BENCH / "results" / "sharding.json").read_text())
+    text = sharding.markdown(result)
+    assert "## Physics" in text and "## Probe" in text
+    assert text.count("estimated training iteration") == len(result["probe"]["results"]) == 2
+    # the committed Markdown holds the same tables
+    committed = (BENCH / "results" / "sharding.md").read_text()
+    for line in text.splitlines():
+        if line.startswith("| ") and line[2:3].isdigit():
+            assert line in committed, line
+
+
+def test_readme_lists_every_script():
+    readme = (BENCH / "README.md").read_text()
+    scripts = sorted(p.name for p in BENCH.glob("*.py") if p.name != "common.py")
+    assert scripts and "sharding.py" in scripts and "shard_sps.py" not in scripts
+    for name in scripts:
+        assert f"| `{name}` |" in readme, name

@@ -10,8 +10,11 @@ import pytest
 
 from bipedjax import load_policy, trainer
 from bipedjax.checkpoint import CheckpointError, load_config
-from bipedjax.config import ConfigError, replace_path
+from bipedjax.config import ConfigError
+from bipedjax.config_io import replace_path
 from trainer_tiny import CHUNK_STEPS, tiny_config
+
+pytestmark = pytest.mark.e2e  # training runs, checkpoints and resumes
 
 
 def _equal_trees(a, b):

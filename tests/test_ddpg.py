@@ -8,7 +8,7 @@ import numpy as np
 import optax
 import pytest
 
-from bipedjax.config import AgentConfig
+from bipedjax.config import AgentConfig, Config
 from bipedjax.ddpg import DDPG
 from learner_batches import ACT, N, OBS, random_batch as _batch
 
@@ -18,7 +18,7 @@ CFG = AgentConfig(actor_hidden=(32, 32), critic_hidden=(32, 32), batch_size=N)
 
 @pytest.fixture(scope="module")
 def learner():
-    return DDPG(CFG, OBS, ACT)
+    return DDPG(Config(agent=CFG), OBS, ACT)
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +27,7 @@ def update(learner):
 
 
 def test_critic_loss_decreases_on_a_fixed_batch(learner):
-    learner = DDPG(dataclasses.replace(CFG, discount=0.0), OBS, ACT)  # target = r: plain regression
+    learner = DDPG(Config(agent=dataclasses.replace(CFG, discount=0.0)), OBS, ACT)  # target = r: plain regression
     state = learner.init(jax.random.PRNGKey(0))
     batch = _batch(jax.random.PRNGKey(1))
 
@@ -90,13 +90,31 @@ def test_l2_is_an_explicit_loss_term(learner):
     loss, aux = learner.critic_loss(state.critic_params, target, batch)
     kernels = sum(float(jnp.sum(x**2)) for path, x in jax.tree_util.tree_flatten_with_path(state.critic_params)[0]
                   if path[-1].key == "kernel")
-    np.testing.assert_allclose(float(loss) - float(aux["losses/critic"]), 0.5 * CFG.critic_l2 * kernels, rtol=1e-4)
+    np.testing.assert_allclose(float(loss) - float(aux.td_loss), 0.5 * CFG.critic_l2 * kernels, rtol=1e-4)
 
 
 def test_gradient_clipping_uses_the_global_norm():
-    learner = DDPG(dataclasses.replace(CFG, grad_clip=0.5), OBS, ACT)
+    learner = DDPG(Config(agent=dataclasses.replace(CFG, grad_clip=0.5)), OBS, ACT)
     params = learner.init(jax.random.PRNGKey(10)).critic_params
     grads = jax.tree.map(lambda x: 1e3 * jnp.ones_like(x), params)
     _, (_, adam_state) = learner.critic_opt.update(grads, learner.critic_opt.init(params), params)
     # Adam's first moment after one step is (1 - b1) x the clipped gradient, of global norm 0.5
     np.testing.assert_allclose(optax.tree.norm(adam_state[0].mu), 0.1 * 0.5, rtol=1e-5)
+
+
+def test_policy_average_is_the_policy_and_follows_the_actor():
+    cfg = dataclasses.replace(CFG, policy_average=0.25)
+    learner = DDPG(Config(agent=cfg), OBS, ACT)
+    state = learner.init(jax.random.PRNGKey(20))
+    assert all(np.array_equal(a, b) for a, b in zip(jax.tree.leaves(state.average_actor_params),
+                                                    jax.tree.leaves(state.actor_params)))
+    new, _ = jax.jit(learner.update)(state, _batch(jax.random.PRNGKey(21)), KEY)
+    expected = jax.tree.map(lambda avg, actor: 0.75 * avg + 0.25 * actor, state.average_actor_params, new.actor_params)
+    jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-7), new.average_actor_params, expected)
+    assert learner.policy_params(new) is new.average_actor_params  # what evaluation and checkpoints use
+    assert learner.acting_params(new) is new.actor_params  # exploration stays with the online actor
+    acting = DDPG(Config(agent=dataclasses.replace(cfg, act_with_average=True)), OBS, ACT)
+    assert acting.acting_params(new) is new.average_actor_params
+    # off (the default): no average in the state, the online actor is the policy
+    plain = DDPG(Config(agent=CFG), OBS, ACT).init(jax.random.PRNGKey(20))
+    assert plain.average_actor_params is None

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.e2e  # a train.py run in a child process, evaluated by evaluate.py
+
 ROOT = Path(__file__).resolve().parent.parent
 TRAIN_ARGS = ["--num-envs", "4", "--total-steps", "160", "--warmup-steps", "80", "--chunk-iterations", "20",
               "--env.episode-seconds", "0.5", "--batch-size", "16", "--replay-capacity", "1000",
@@ -28,6 +30,14 @@ def _run(*args, timeout=300, **env):
     env = {**os.environ, "JAX_PLATFORMS": "cpu", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), **env}
     return subprocess.run([sys.executable, *map(str, args)], cwd=ROOT, env=env, capture_output=True,
                           text=True, timeout=timeout)
+
+
+def _can_render() -> bool:
+    """Whether MuJoCo can make an offscreen renderer here (asked in a child process, as evaluate.py
+    would, with the same MUJOCO_GL)."""
+    code = ("import bipedjax, mujoco; m = mujoco.MjModel.from_xml_string('<mujoco><worldbody/></mujoco>'); "
+            "mujoco.Renderer(m, 16, 16)")
+    return _run("-c", code, timeout=120).returncode == 0
 
 
 @pytest.fixture(scope="module")
@@ -109,10 +119,10 @@ def test_mujoco_backend_with_overrides_noise_off_and_a_video(run_dir, evaluate_m
         assert ep["params"] == {**{k: 1.0 for k in ep["params"]}, "friction": 0.5}
     for name in FIGURES:
         assert (out / name).stat().st_size > 10_000, name
-    if rep["video"] is None:  # a machine without offscreen OpenGL: said clearly, the rest done
-        assert "OpenGL" in rep["video_note"] and "video skipped" in stdout
-    else:
-        assert (out / "rollout.mp4").stat().st_size > 1_000
+    if _can_render():  # this machine renders offscreen: the video is there
+        assert rep["video"] == "rollout.mp4" and (out / "rollout.mp4").stat().st_size > 1_000
+    else:  # a machine without offscreen OpenGL: said clearly, the rest done
+        assert rep["video"] is None and "OpenGL" in rep["video_note"] and "video skipped" in stdout
 
 
 def test_both_backends_agree_and_no_opengl_still_completes(run_dir, mjx_report, tmp_path):
@@ -137,6 +147,23 @@ def test_missing_directory_is_one_line_without_traceback(tmp_path):
     lines = proc.stderr.strip().splitlines()
     assert lines[-1].startswith("evaluate.py: error:") and str(tmp_path / "nope") in lines[-1]
     assert "Traceback" not in proc.stderr and len([ln for ln in lines if "error" in ln]) == 1
+
+
+def test_a_corrupt_checkpoint_is_one_line_without_traceback(run_dir, tmp_path):
+    # a truncated array file: orbax fails on one array while its reads of the others go on
+    corrupt = _copy_run(run_dir, tmp_path / "truncated")
+    files = sorted((f for f in (corrupt / "160" / "state").rglob("*") if f.is_file() and f.parent.name == "d"),
+                   key=lambda f: f.stat().st_size)
+    biggest = files[-1]
+    biggest.write_bytes(biggest.read_bytes()[: biggest.stat().st_size // 2])
+    for args in (("evaluate.py", corrupt, "--episodes", 1, "--no-video"),
+                 ("train.py", *TRAIN_ARGS, "--total-steps", 320, "--resume", corrupt)):
+        proc = _run(*args)
+        assert proc.returncode != 0
+        lines = proc.stderr.strip().splitlines()
+        assert "corrupt or unreadable" in lines[-1] and str(corrupt) in lines[-1], lines[-3:]
+        assert "Traceback" not in proc.stderr and "Exception ignored" not in proc.stderr, proc.stderr[-3000:]
+        assert sum("corrupt or unreadable" in line for line in lines) == 1  # train.py's own progress lines may come before it
 
 
 def _fails(module, capsys, *args):

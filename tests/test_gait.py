@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from bipedjax import gait
-from bipedjax.config import ConfigError, GaitConfig
+from bipedjax.config import ConfigError
+from bipedjax.gait import GaitConfig
 
 DT = 0.025
 LEG = 0.2

@@ -15,7 +15,7 @@ def _params(module, *inputs):
 
 
 def test_actor_shape_range_and_batching():
-    actor = Actor(action_size=ACT, hidden=(64, 48))
+    actor = Actor(action_size=ACT, hidden=(64, 48), final_init=5e-3)
     params = actor.init(jax.random.PRNGKey(0), jnp.zeros((1, OBS)))
     obs = 10.0 * jax.random.normal(jax.random.PRNGKey(1), (5, OBS))
     batch = actor.apply(params, obs)
@@ -25,7 +25,7 @@ def test_actor_shape_range_and_batching():
 
 
 def test_paper_structure_is_the_mathworks_one():
-    from bipedjax.config import preset
+    from bipedjax.presets import preset
 
     actor, critic = make_networks(preset("paper").agent, ACT)
     a = _params(actor, jnp.zeros((1, OBS)))
@@ -53,7 +53,7 @@ def test_initialization_ranges():
 
 
 def test_critic_adds_paths_and_is_scalar():
-    critic = Critic(hidden=(16, 8))
+    critic = Critic(hidden=(16, 8), final_init=5e-3)
     params = critic.init(jax.random.PRNGKey(0), jnp.zeros((1, OBS)), jnp.zeros((1, ACT)))
     q = critic.apply(params, jnp.ones((7, OBS)), jnp.ones((7, ACT)))
     assert q.shape == (7,)

@@ -67,3 +67,16 @@ def test_sigma_decay_and_floor():
     np.testing.assert_allclose(noise.sigma(jnp.int32(0)), 0.2)
     np.testing.assert_allclose(noise.sigma(jnp.int32(10)), 0.2 * 0.99**10, rtol=1e-5)
     np.testing.assert_allclose(noise.sigma(jnp.int32(100000)), 0.05)
+
+
+def test_env_sigma_range_spreads_the_noise_over_the_envs():
+    cfg = ExplorationConfig(noise="gaussian", sigma=0.2, env_sigma_range=(0.0, 0.4))
+    noise = ActionNoise(cfg, 0.025, 6)
+    x = noise.init(5)
+    _, eps = noise.sample(x, jax.random.PRNGKey(0), noise.sigma(jnp.int32(0)))
+    np.testing.assert_allclose(np.asarray(noise.env_sigmas(jnp.float32(0.2), 5))[:, 0], [0.0, 0.1, 0.2, 0.3, 0.4],
+                               rtol=1e-6)
+    assert np.all(np.asarray(eps)[0] == 0.0) and np.std(np.asarray(eps)[4]) > np.std(np.asarray(eps)[1])
+    # a decayed sigma scales every env alike
+    np.testing.assert_allclose(np.asarray(noise.env_sigmas(jnp.float32(0.1), 5))[:, 0], [0.0, 0.05, 0.1, 0.15, 0.2],
+                               rtol=1e-6)

@@ -10,7 +10,7 @@ import pytest
 from bipedjax import BipedEnv
 from bipedjax.config import AgentConfig, Config, EnvConfig
 from bipedjax.networks import make_networks
-from bipedjax.randomize import leg_geometry
+from bipedjax.robot import leg_geometry
 from bipedjax.robot import ACTION_SIZE, sole_heights
 from bipedjax.rollout import MjxRollout, episode_physics
 from bipedjax.task import OBS_SIZE, Task

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from bipedjax.config import Config, EnvConfig, RandomizeConfig
-from bipedjax.randomize import leg_geometry
+from bipedjax.robot import leg_geometry
 from bipedjax.task import Task, leg_angles
 
 N = 256

@@ -1,23 +1,21 @@
 """TD3: clipped double-Q target, target smoothing, twin critics on one target, the delayed actor,
-the grouped `learn`, and a run end to end (train, checkpoint, resume, load, refuse another algo)."""
-
-import dataclasses
-import shutil
+the grouped `learn`, and a resume that may not switch the algorithm."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from bipedjax import load_policy, trainer
-from bipedjax.config import AgentConfig, ConfigError, replace_path
+from bipedjax import trainer
+from bipedjax.config import AgentConfig, Config, ConfigError
+from bipedjax.config_io import replace_path
 from bipedjax.ddpg import DDPG
 from bipedjax.learner import update_key
 from bipedjax.td3 import TD3, first_critic
 from learner_batches import ACT, N, OBS, random_batch as _batch
 from trainer_tiny import tiny_config
 
-CFG = AgentConfig(algo="td3", actor_hidden=(32, 32), critic_hidden=(32, 32), batch_size=N)
+CFG = Config(agent=AgentConfig(algo="td3", actor_hidden=(32, 32), critic_hidden=(32, 32), batch_size=N))
 
 
 def _leaves_equal(a, b):
@@ -57,7 +55,7 @@ def test_target_is_the_minimum_of_the_two_target_critics(learner):
     action = learner.smoothed_target_action(state.target_actor_params, batch.next_obs, key)
     q = learner.q_values(state.target_critic_params, batch.next_obs, action)
     np.testing.assert_allclose(q[1] - q[0], 0.5, rtol=1e-5)
-    expected = batch.reward + CFG.discount * (1 - batch.done) * q[0]
+    expected = batch.reward + CFG.agent.discount * (1 - batch.done) * q[0]
     np.testing.assert_allclose(learner.critic_target(state, batch, key), expected, rtol=1e-6)
     # and the other way round: the minimum picks critic 2 where it is lower
     swapped = state.replace(target_critic_params=jax.tree.map(lambda x: x[::-1], shifted))
@@ -65,7 +63,8 @@ def test_target_is_the_minimum_of_the_two_target_critics(learner):
 
 
 def test_smoothing_noise_is_clipped_and_actions_stay_in_range():
-    wide = TD3(dataclasses.replace(CFG, target_noise=10.0, target_noise_clip=0.3), OBS, ACT)
+    wide = TD3(replace_path(replace_path(CFG, "algos.td3.target_noise", 10.0), "algos.td3.target_noise_clip", 0.3),
+               OBS, ACT)
     state = wide.init(jax.random.PRNGKey(4))
     obs = jax.random.normal(jax.random.PRNGKey(5), (4096, OBS))
     mu = np.asarray(wide.policy(state.target_actor_params, obs))  # near 0: small final layer
@@ -109,7 +108,7 @@ def test_actor_and_targets_move_only_every_policy_delay_updates(learner, update)
         state, metrics = update(state, _batch(key), update_key(key))
         assert int(state.updates) == i
         assert not _leaves_equal(state.critic_params, before.critic_params)  # critics: every update
-        moved = i % CFG.policy_delay == 0
+        moved = i % CFG.algos.td3.policy_delay == 0
         for name in ("actor_params", "target_actor_params", "target_critic_params", "actor_opt_state"):
             assert _leaves_equal(getattr(state, name), getattr(before, name)) != moved, (i, name)
         assert np.isnan(float(metrics["losses/actor"])) != moved
@@ -148,25 +147,11 @@ def _td3_config(ckpt_dir, chunks, **train):
     return replace_path(tiny_config(ckpt_dir, chunks=chunks, updates_per_step=2, **train), "agent.algo", "td3")
 
 
-def test_td3_trains_checkpoints_resumes_bit_for_bit_and_loads(tmp_path):
-    straight = trainer.run(_td3_config(tmp_path / "straight", chunks=2), verbose=False)
-    half_dir = tmp_path / "half"
-    trainer.run(_td3_config(half_dir, chunks=1, save_replay=True), verbose=False)
-    resumed = trainer.run(_td3_config(half_dir, chunks=2, save_replay=True, resume=str(half_dir)), verbose=False)
-    assert resumed.fns is straight.fns and straight.fns.chunk._cache_size() == 1
-    jax.tree.map(np.testing.assert_array_equal, resumed.state, straight.state)
-    assert int(straight.state.agent.updates[0]) > 0
-    log = straight.records[0][-1]
-    for key in ("losses/critic", "losses/actor", "q/mean", "q/mean_2", "q/target_gap"):
-        assert log[key] is not None and np.isfinite(log[key]), key  # TD3's own metrics reach the log
-    policy, config = load_policy(tmp_path / "straight" / "seed_1")
-    assert config.agent.algo == "td3"
-    obs = np.asarray(straight.state.env_state.obs[1])
-    expected = straight.fns.learner.policy(trainer.seed_slice(straight.state.agent.actor_params, 1), obs)
-    np.testing.assert_array_equal(policy(obs), expected)
-    # a resume may not switch the algorithm
-    other = tmp_path / "other"
-    shutil.copytree(half_dir, other)
-    ddpg = replace_path(tiny_config(other, chunks=2, updates_per_step=2, resume=str(other)), "agent.algo", "ddpg")
+@pytest.mark.e2e
+def test_a_resume_may_not_switch_the_algorithm(tmp_path):
+    # training, checkpoints, resume and loading are the learner conformance suite's (test_learners.py)
+    run_dir = tmp_path / "td3"
+    trainer.run(_td3_config(run_dir, chunks=1), verbose=False)
+    ddpg = replace_path(tiny_config(run_dir, chunks=2, updates_per_step=2, resume=str(run_dir)), "agent.algo", "ddpg")
     with pytest.raises(ConfigError, match="agent.algo \\(saved 'td3', now 'ddpg'\\)"):
         trainer.run(ddpg, verbose=False)

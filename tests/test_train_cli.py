@@ -64,19 +64,19 @@ def test_bad_values_give_one_line_and_exit_2(argv, words, capsys):
 
 
 def _run(args, **kw):
-    env = {**os.environ, "JAX_PLATFORMS": "cpu",
-           # this subprocess only: a lower LLVM optimization level compiles the tiny program faster
-           "XLA_FLAGS": os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0"}
+    env = {**os.environ, "JAX_PLATFORMS": "cpu"}  # conftest's XLA_FLAGS included
     return subprocess.run([sys.executable, str(ROOT / "train.py"), *args], cwd=ROOT, env=env,
                           capture_output=True, text=True, **kw)
 
 
+@pytest.mark.e2e
 def test_bad_value_in_a_real_process():
     proc = _run(["--num-envs", "0"], timeout=120)
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines()[-1].startswith("train.py: ") and "Traceback" not in proc.stderr
 
 
+@pytest.mark.e2e
 def test_smoke_train_then_load(tmp_path):
     ckpt = tmp_path / "ckpt"
     proc = _run(TINY + ["--total-steps", "20", "--ckpt-dir", str(ckpt), "--seed", "4", "--reward", "r1"], timeout=600)
@@ -91,7 +91,8 @@ def test_smoke_train_then_load(tmp_path):
 
 
 def test_preset_paper_gives_the_papers_settings_and_flags_still_apply():
-    from bipedjax.config import PAPER, get_path
+    from bipedjax.config_io import get_path
+    from bipedjax.presets import PAPER
 
     cfg = train.parse_config(["--preset", "paper"])
     for path, value in PAPER.items():

@@ -1,6 +1,7 @@
 """The training loop: logs, no recompiles, determinism, truncation bookkeeping, seed vmap."""
 
 import json
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -8,9 +9,12 @@ import pytest
 
 from bipedjax import trainer
 from bipedjax.program import seed_keys
-from bipedjax.config import replace_path, run_dirs
+from bipedjax.checkpoint import run_dirs
+from bipedjax.config_io import replace_path
 from bipedjax.rewards import TERM_NAMES
 from trainer_tiny import CHUNK, CHUNK_STEPS, NUM_ENVS, tiny_config
+
+pytestmark = pytest.mark.e2e  # the training loop end to end
 
 
 @pytest.fixture(scope="module")
@@ -51,8 +55,19 @@ def test_run_writes_logs_per_seed(first_run):
         for key in ("episodes/reward", "episodes/q0", "episodes/length"):  # null in an interval where no episode ended
             assert key in last and any(r[key] is not None for r in logs), key
         assert all(f"reward/{t}" in last for t in TERM_NAMES)
-        assert last["sps/physics"] == pytest.approx(5 * last["sps/agent"])
-    assert result.records[0][-1]["step"] == 3 * CHUNK_STEPS and root
+        # physics steps per agent step as the env does them: its clock's advance in one step over
+        # the model's timestep
+        env = result.fns.env
+        start = env.reset(jax.random.PRNGKey(0))
+        advance = env.step(start, np.zeros(env.action_size, np.float32)).pipeline_state.time - start.pipeline_state.time
+        substeps = float(advance) / float(env.mjx_model.opt.timestep)
+        assert last["sps/physics"] / last["sps/agent"] == pytest.approx(substeps, rel=1e-4)
+        # agent steps/s (both seeds) times only the chunks, so at least the steps over the wall time
+        # between the last two log lines
+        wall = logs[-1]["time"] - logs[-2]["time"]
+        assert last["sps/agent"] >= 0.99 * 2 * (logs[-1]["step"] - logs[-2]["step"]) / wall
+        assert [r["step"] for r in result.records[k]] == [r["step"] for r in logs]  # what run() returns is the log
+    assert sorted(p.name for p in Path(root).iterdir()) == ["seed_0", "seed_1"]
 
 
 def test_no_recompiles_after_the_first_chunk(first_run):
@@ -107,19 +122,27 @@ def test_transitions_store_final_obs_and_termination_only(first_run):
 
 
 def test_warmup_then_learning(first_run):
-    _, result = first_run
+    config, result = first_run
     records = result.records[0]
     assert records[0]["train/learning"] and records[-1]["sps/updates"] > 0
-    # warm-up = 8 transitions: the first 4 iterations act randomly without updates
-    assert int(result.state.agent.updates[0]) > 0
+    # warm-up = 8 transitions from 2 envs: the first 4 iterations act randomly without updates,
+    # the 5th (the buffer holds 8) learns
+    fns = result.fns
+    state, metrics = fns.chunk(fns.init(seed_keys(config)))
+    assert np.asarray(metrics.learning).tolist() == [False, False, False, False, True]
+    assert np.asarray(state.agent.updates).tolist() == [config.train.updates_per_step] * 2  # none in warm-up
+    critic = np.asarray(metrics.update["losses/critic"])  # (iterations, seeds)
+    assert np.all(critic[:4] == 0) and np.all(critic[4] > 0)
 
 
 def test_evaluation_inside_training_keeps_the_best_checkpoint(tmp_path):
     from bipedjax import load_policy
 
-    config = tiny_config(tmp_path, chunks=3, eval_interval=CHUNK_STEPS, eval_episodes=3, num_seeds=1,
-                         max_to_keep=1)
+    # two seeds, as first_run: evaluation settings stay outside the compiled program, so this run
+    # reuses it; seed 0's run directory is checked
+    config = tiny_config(tmp_path, chunks=3, eval_interval=CHUNK_STEPS, eval_episodes=3, max_to_keep=1)
     result = trainer.run(config, verbose=False)
+    tmp_path = tmp_path / "seed_0"
     evals = [r for r in _read(tmp_path / "metrics.jsonl") if r["kind"] == "eval"]
     assert [r["step"] for r in evals] == [CHUNK_STEPS, 2 * CHUNK_STEPS, 3 * CHUNK_STEPS]
     for r in evals:
@@ -136,7 +159,7 @@ def test_evaluation_inside_training_keeps_the_best_checkpoint(tmp_path):
     assert (latest.which, latest.step) == ("latest", 3 * CHUNK_STEPS)
     assert result.steps == 3 * CHUNK_STEPS
     # the evaluation's episodes are deterministic: the final actor scores the same again
-    from bipedjax.evaluation import Evaluator
+    from bipedjax.eval_training import Evaluator
 
     actor = trainer.seed_slice(result.state.agent.actor_params, 0)
     again = Evaluator(config, result.fns.learner)(actor)

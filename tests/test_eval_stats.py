@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from bipedjax import analysis, runlog
+from bipedjax import eval_stats, runlog
 from bipedjax.rollout import Rollout
 
 DT = 0.025
@@ -31,8 +31,8 @@ def _rollout(steps=40, episodes=2, tau=2.0, omega=1.0, speed=0.1):
 def test_torque_math():
     r = _rollout(tau=2.0, omega=-1.5)
     assert r.length.tolist() == [40, 10]
-    rep = analysis.torque_report(r, min_cot_distance=0.0)
-    for j in analysis.joint_names():
+    rep = eval_stats.torque_report(r, min_cot_distance=0.0)
+    for j in eval_stats.joint_names():
         assert rep["joints"][j]["rms"] == pytest.approx(2.0)
         assert rep["joints"][j]["peak"] == pytest.approx(2.0)
     right = rep["legs"]["right"]
@@ -43,28 +43,28 @@ def test_torque_math():
     assert right["torque_energy_per_second"] == pytest.approx(3 * 4.0)
     # CoT = (W_r + W_l) / (m g d) per episode, d = speed * seconds: the same for both episodes
     work_per_second = 6 * 2.0 * 1.5
-    assert rep["cost_of_transport"] == pytest.approx(work_per_second / (0.5 * analysis.GRAVITY * 0.1))
+    assert rep["cost_of_transport"] == pytest.approx(work_per_second / (0.5 * eval_stats.GRAVITY * 0.1))
 
 
 def test_mid_step_velocity_is_trapezoid():
     w = np.array([[0.0] * 6, [2.0] * 6, [4.0] * 6])
     tau = np.ones((2, 6))
-    assert analysis.mechanical_work(tau, w, 0.5)[:, 0].tolist() == [3 * 1.0 * 0.5, 3 * 3.0 * 0.5]
+    assert eval_stats.mechanical_work(tau, w, 0.5)[:, 0].tolist() == [3 * 1.0 * 0.5, 3 * 3.0 * 0.5]
 
 
 def test_episode_stats_and_summary():
     r = _rollout()
-    s = analysis.episode_stats(r)
+    s = eval_stats.episode_stats(r)
     assert s["reward"].tolist() == [40.0, 10.0]
     assert s["fell"].tolist() == [False, True]
     assert s["forward_distance"] == pytest.approx([0.1 * 40 * DT, 0.1 * 10 * DT])
     assert s["forward_speed"] == pytest.approx([0.1, 0.1])
-    assert analysis.summary([1.0, 2.0, 6.0]) == {"mean": 3.0, "median": 2.0, "std": pytest.approx(np.std([1, 2, 6])),
+    assert eval_stats.summary([1.0, 2.0, 6.0]) == {"mean": 3.0, "median": 2.0, "std": pytest.approx(np.std([1, 2, 6])),
                                                   "min": 1.0, "max": 6.0}
 
 
 def test_running_average_and_log(tmp_path):
-    assert analysis.running_average(np.array([1.0, 3.0, 5.0]), 2).tolist() == [1.0, 2.0, 4.0]
+    assert eval_stats.running_average(np.array([1.0, 3.0, 5.0]), 2).tolist() == [1.0, 2.0, 4.0]
     log = tmp_path / "metrics.jsonl"
     log.write_text('{"kind": "episode", "episode": 1, "reward": 2.0, "q0": 1.0, "average_reward": 2.0}\n'
                    '{"kind": "log", "episode_reward": 9.0}\nnot json\n'

@@ -30,10 +30,10 @@ from typing import Any, Dict
 import jax
 import numpy as np
 
-from bipedjax.analysis import episode_stats
-from bipedjax.config import Config, GaitConfig
+from bipedjax.eval_stats import episode_stats
+from bipedjax.config import Config
 from bipedjax.env import BipedEnv
-from bipedjax.gait import classify_rollout
+from bipedjax.gait import GaitConfig, classify_rollout
 from bipedjax.learner import Learner
 from bipedjax.rollout import MjxRollout, Rollout
 

@@ -1,0 +1,452 @@
+"""Experiments over seeds: arms x seeds, trained, evaluated with one protocol, and collected.
+
+An `Experiment` is a named set of `Arm`s (each a set of config overrides on the defaults or on a
+preset), a list of seeds, a budget in agent steps, and an evaluation `Protocol` (episodes per
+checkpoint, fixed episode keys, the checkpoints and engines evaluated, a perturbation set).
+`run(experiment, root)`:
+
+  1. trains each arm's seeds, all of one arm in one compiled program (`--num-seeds`), arms one
+     after another, with the in-training evaluation on (its best checkpoint is the "best" below);
+  2. evaluates every seed's best and latest checkpoint on MJX and in MuJoCo's C engine, and the
+     best on MJX under each perturbation, through `bipedjax.eval_report.evaluate_run` (the
+     machinery of evaluate.py, not a copy of it), on the protocol's fixed episode keys;
+  3. writes `<root>/<name>/results.json`: the spec, every seed's raw numbers and curves, the
+     code's git revision and the machine; `bipedjax.experiment_report` turns it into report.md
+     and the figures.
+
+Where the runs live: trained arms are kept by the hash of their whole config (seed, seed count
+and run directory aside) in `<root>/store/<hash>/`, so an arm that two experiments share (the
+default recipe is the control arm of several) is trained once, and an experiment asking for
+fewer seeds of a stored arm takes the ones it has. Each stored arm holds its train.py run
+directories (`s<first>-<count>/seed_<i>`, a `--num-seeds count` run from seed `first`) and the
+evaluations of their checkpoints (`evals/`), each a report.json of evaluate.py.
+
+Resuming: the same command continues a killed experiment. A finished arm (every seed's latest
+checkpoint at the budget) is not trained again, and an unfinished one resumes from its latest
+checkpoints as `train.py --resume` does (with a refilled replay buffer: the runner does not save
+replay buffers, which would take 264 MB per seed and checkpoint); finished evaluations are read
+back when their checkpoint step still matches. `<root>/<name>/spec.json` holds the spec and every
+arm's resolved config: a run with another spec, or with defaults that changed under it, is
+refused in one line instead of mixing results.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import platform
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from bipedjax.checkpoint import best_step, latest_step, run_dirs
+from bipedjax.config import HOST_FIELDS, Config, ConfigError
+from bipedjax.config_io import from_dict, replace_paths, to_dict
+from bipedjax.eval_report import EvalError, EvalOptions, evaluate_run, json_safe, write_json
+from bipedjax.presets import preset
+from bipedjax.runlog import read_records
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+class ExperimentError(Exception):
+    """A problem with an experiment, reported in one line."""
+
+
+@dataclass(frozen=True)
+class Arm:
+    """One arm: config overrides ({dotted path: value}) on `Config()` or on a preset."""
+
+    name: str
+    overrides: Dict[str, Any] = field(default_factory=dict)
+    preset: Optional[str] = None
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """Evaluation under changed physics: evaluate.py --override items, with the family and size
+    it is plotted at (falls against perturbation size)."""
+
+    name: str
+    family: str
+    size: float
+    overrides: Tuple[str, ...]
+    baseline_size: Optional[float] = None
+    """The size at which the unperturbed evaluation stands on the family's axis (1 for a factor)."""
+    unit: str = "factor on the drawn value"
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """How every seed is evaluated."""
+
+    episodes: int = 50
+    """Episodes per checkpoint (20 episodes carry about +-10 points of binomial noise on a fall rate)."""
+    seed: int = 0
+    """Seed of the episode keys: the same episodes for every arm, seed and checkpoint."""
+    checkpoints: Tuple[str, ...] = ("best", "latest")
+    backends: Tuple[str, ...] = ("mjx", "mujoco")
+    perturbations: Tuple[Perturbation, ...] = ()
+    """Evaluated on the best checkpoint, on MJX."""
+
+
+@dataclass(frozen=True)
+class Experiment:
+    name: str
+    description: str
+    arms: Tuple[Arm, ...]
+    seeds: Tuple[int, ...]
+    total_steps: int
+    protocol: Protocol = field(default_factory=Protocol)
+    pairs: Tuple[Tuple[str, str], ...] = ()
+    """(A, B) arm names: the report gives P(A > B) for each."""
+    train: Dict[str, Any] = field(default_factory=dict)
+    """Overrides of train.* applied to every arm (e.g. the in-training evaluation's interval)."""
+
+    def validate(self) -> "Experiment":
+        names = [a.name for a in self.arms]
+        if not names or len(set(names)) != len(names):
+            raise ExperimentError(f"experiment {self.name}: arms need distinct names, got {names}")
+        seeds = list(self.seeds)
+        if not seeds or seeds != list(range(seeds[0], seeds[0] + len(seeds))):
+            raise ExperimentError(f"experiment {self.name}: seeds must be consecutive (one --num-seeds program), "
+                                  f"got {seeds}")
+        for a, b in self.pairs:
+            if a not in names or b not in names:
+                raise ExperimentError(f"experiment {self.name}: pair ({a}, {b}) names an arm it does not have")
+        if self.protocol.episodes < 1 or self.total_steps < 1:
+            raise ExperimentError(f"experiment {self.name}: episodes and total_steps must be >= 1")
+        for arm in self.arms:
+            arm_config(self, arm)  # refuses unknown keys and bad values now, before anything trains
+        return self
+
+
+def spec_dict(exp: Experiment) -> Dict[str, Any]:
+    return json_safe(dataclasses.asdict(exp))
+
+
+def experiment_from_dict(data: Dict[str, Any]) -> Experiment:
+    """An Experiment from its JSON (`spec_dict`, or a spec file for `experiment.py --spec`)."""
+    try:
+        protocol = dict(data.get("protocol", {}))
+        protocol["perturbations"] = tuple(
+            Perturbation(p["name"], p["family"], float(p["size"]), tuple(p["overrides"]), p.get("baseline_size"),
+                         p.get("unit", "factor on the drawn value"))
+            for p in protocol.get("perturbations", ()))
+        for key in ("checkpoints", "backends"):
+            if key in protocol:
+                protocol[key] = tuple(protocol[key])
+        return Experiment(
+            name=data["name"], description=data.get("description", ""),
+            arms=tuple(Arm(a["name"], dict(a.get("overrides", {})), a.get("preset"), a.get("description", ""))
+                       for a in data["arms"]),
+            seeds=tuple(int(s) for s in data["seeds"]), total_steps=int(data["total_steps"]),
+            protocol=Protocol(**protocol), pairs=tuple(tuple(p) for p in data.get("pairs", ())),
+            train=dict(data.get("train", {})))
+    except (KeyError, TypeError, ValueError) as err:
+        raise ExperimentError(f"bad experiment spec: {type(err).__name__}: {err}") from None
+
+
+# ----------------------------------------------------------------------------------------------
+# Arms and the store of trained runs
+# ----------------------------------------------------------------------------------------------
+KEY_FREE = ("seed", "num_seeds", "ckpt_dir", "resume", "progress", "tensorboard", "log_interval",
+            "checkpoint_interval", "max_to_keep", "save_replay")
+"""train.* fields that do not change what an arm's runs compute (or are set per run here)."""
+assert set(KEY_FREE) - {"num_seeds"} <= set(HOST_FIELDS)
+
+
+def arm_config(exp: Experiment, arm: Arm) -> Config:
+    """The arm's config: its base (`Config()` or its preset), its overrides, the experiment's
+    train overrides and budget; seed, seed count and run directory are set per run."""
+    try:
+        base = Config() if arm.preset is None else preset(arm.preset)
+        config = replace_paths(base, arm.overrides)
+        config = replace_paths(config, {f"train.{k}": v for k, v in exp.train.items()})
+        config = replace_paths(config, {"train.total_steps": exp.total_steps, "train.progress": False})
+        config = from_dict(to_dict(config))  # tuples from lists, as a saved config reads
+        if config.train.eval_interval <= 0:
+            raise ConfigError("train.eval_interval must be > 0 in an experiment (its best checkpoint is evaluated)")
+        return config.validate()
+    except ConfigError as err:
+        raise ExperimentError(f"experiment {exp.name}, arm {arm.name}: {err}") from None
+
+
+def arm_key(config: Config) -> str:
+    """The store key of an arm: a hash of its config but for `KEY_FREE`."""
+    data = to_dict(config)
+    for name in KEY_FREE:
+        data["train"].pop(name, None)
+    return hashlib.sha1(json.dumps(data, sort_keys=True).encode()).hexdigest()[:12]
+
+
+@dataclass
+class StoredArm:
+    """One arm in the store: its directory and its runs by seed."""
+
+    root: Path
+    config: Config
+
+    @property
+    def seed_dirs(self) -> Dict[int, Path]:
+        """seed -> its run directory, over every `s<first>-<count>` run of the arm."""
+        found = {}
+        for run in sorted(self.root.glob("s*-*")):
+            first, _, count = run.name[1:].partition("-")
+            if not (first.isdigit() and count.isdigit()):
+                continue
+            for i, d in enumerate(run_dirs(run, int(count))):
+                if d.is_dir():
+                    found[int(first) + i] = d
+        return found
+
+    def run_root(self, first: int, count: int) -> Path:
+        return self.root / f"s{first}-{count}"
+
+
+def _finished(run_dir: Path, total_steps: int) -> bool:
+    step = latest_step(run_dir)
+    return step is not None and step >= total_steps
+
+
+def _blocks(seeds: Sequence[int]) -> List[Tuple[int, int]]:
+    """Consecutive runs (first, count) covering sorted `seeds`."""
+    blocks: List[Tuple[int, int]] = []
+    for s in sorted(seeds):
+        if blocks and blocks[-1][0] + blocks[-1][1] == s:
+            blocks[-1] = (blocks[-1][0], blocks[-1][1] + 1)
+        else:
+            blocks.append((s, 1))
+    return blocks
+
+
+def train_arm(exp: Experiment, arm: Arm, store: Path, say: Callable[[str], None]) -> StoredArm:
+    """Train (or resume) the arm's seeds in the store; returns the stored arm."""
+    from bipedjax import trainer  # the trainer (and jax's compile) only when something trains
+
+    config = arm_config(exp, arm)
+    stored = StoredArm(store / arm_key(config), config)
+    stored.root.mkdir(parents=True, exist_ok=True)
+    (stored.root / "config.json").write_text(json.dumps(to_dict(config), indent=2) + "\n")
+    total = config.train.total_steps
+    have = stored.seed_dirs
+    # unfinished runs that hold wanted seeds continue where they stopped
+    pending = sorted({d.parent for s, d in have.items() if s in exp.seeds and not _finished(d, total)})
+    for run_root in pending:
+        first, count = (int(x) for x in run_root.name[1:].split("-"))
+        dirs = run_dirs(run_root, count)
+        if latest_step(dirs[0]) is None:  # killed before its first checkpoint: start it again
+            say(f"[{exp.name}] arm {arm.name}: seeds {first}..{first + count - 1} restart (no checkpoint yet)")
+            config_k = replace_paths(config, {"train.seed": first, "train.num_seeds": count,
+                                              "train.ckpt_dir": str(run_root)})
+        else:
+            say(f"[{exp.name}] arm {arm.name}: resuming seeds {first}..{first + count - 1} from step "
+                f"{latest_step(dirs[0]):,}")
+            config_k = replace_paths(config, {"train.seed": first, "train.num_seeds": count,
+                                              "train.ckpt_dir": str(run_root), "train.resume": str(run_root)})
+        trainer.run(config_k)
+    missing = [s for s in exp.seeds if s not in stored.seed_dirs]
+    for first, count in _blocks(missing):
+        say(f"[{exp.name}] arm {arm.name}: training seeds {first}..{first + count - 1} "
+            f"({count} in one program, {total:,} agent steps each) into {stored.run_root(first, count)}")
+        trainer.run(replace_paths(config, {"train.seed": first, "train.num_seeds": count,
+                                           "train.ckpt_dir": str(stored.run_root(first, count))}))
+    return stored
+
+
+# ----------------------------------------------------------------------------------------------
+# Evaluation
+# ----------------------------------------------------------------------------------------------
+def summary(report: Dict[str, Any]) -> Dict[str, Any]:
+    """The numbers of an evaluate.py report that the experiment compares."""
+    episodes = report["episodes"]
+    legs = report["torque"]["legs"]
+    return {
+        "step": report["checkpoint_step"], "episodes": episodes, "falls": report["falls"],
+        "up_rate": 1.0 - report["falls"] / episodes,
+        "res4_share": report["gait_counts"]["res4"] / episodes,
+        "gait_counts": report["gait_counts"],
+        "forward_speed": report["forward_speed_mean"], "lateral_drift": report["lateral_drift_mean"],
+        "reward": report["episode_reward"],
+        "torque_rms": float(np.mean([legs[side]["rms"] for side in ("right", "left")])),
+        "cost_of_transport": report["torque"]["cost_of_transport"],
+        "nonfinite_episodes": report.get("nonfinite_episodes", 0),
+    }
+
+
+def _eval_name(which: str, backend: str, protocol: Protocol, perturbation: Optional[Perturbation] = None) -> str:
+    name = f"{which}-{backend}-e{protocol.episodes}-k{protocol.seed}"
+    if perturbation is not None:
+        digest = hashlib.sha1(json.dumps(list(perturbation.overrides)).encode()).hexdigest()[:8]
+        name += f"-p{digest}"
+    return name
+
+
+def evaluate_seed(stored: StoredArm, seed: int, protocol: Protocol, programs: Dict, say) -> Dict[str, Any]:
+    """Every evaluation of one seed's checkpoints (read back when done before for the same step)."""
+    run_dir = stored.seed_dirs[seed]
+    evals_dir = stored.root / "evals" / f"seed{seed}"
+    steps = {"best": best_step(run_dir), "latest": latest_step(run_dir)}
+    jobs = [(which, backend, None) for which in protocol.checkpoints for backend in protocol.backends]
+    jobs += [("best", "mjx", p) for p in protocol.perturbations]
+    out: Dict[str, Any] = {"evaluations": {}, "perturbations": {}}
+    for which, backend, perturbation in jobs:
+        if steps[which] is None:
+            raise ExperimentError(f"{run_dir} has no {which} checkpoint to evaluate")
+        where = evals_dir / _eval_name(which, backend, protocol, perturbation)
+        report_path = where / "report.json"
+        report = json.loads(report_path.read_text()) if report_path.is_file() else None
+        if report is None or report["checkpoint_step"] != steps[which]:
+            options = EvalOptions(step=which, episodes=protocol.episodes, backend=backend, seed=protocol.seed,
+                                  overrides=perturbation.overrides if perturbation else (), figures=False,
+                                  video=False)
+            started = time.time()
+            try:
+                report = evaluate_run(options, run_dir, where, programs, verbose=False)
+            except EvalError as err:
+                raise ExperimentError(f"evaluating {run_dir}: {err}") from None
+            say(f"    seed {seed} {which} ({steps[which]:,}) on {backend}"
+                + (f" under {perturbation.name}" if perturbation else "")
+                + f": {report['falls']} of {report['episodes']} fell, res4 {report['gait_counts']['res4']} "
+                  f"({time.time() - started:.0f} s)")
+        if perturbation is None:
+            out["evaluations"][f"{which}-{backend}"] = summary(report)
+        else:
+            out["perturbations"][perturbation.name] = {"family": perturbation.family, "size": perturbation.size,
+                                                       **summary(report)}
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# Curves from the run log
+# ----------------------------------------------------------------------------------------------
+WALK_FALLS = 2
+"""Time to walk: the first in-training evaluation with at most this many falls ..."""
+WALK_SHARE = 0.7
+"""... and at least this share of res4 episodes (14 of 20)."""
+
+
+def _finite_or_none(x):
+    return float(x) if x is not None and math.isfinite(float(x)) else None
+
+
+def curves(run_dir: Path) -> Dict[str, Any]:
+    """The seed's in-training evaluations and training log as lists, and what is read off them."""
+    log = run_dir / "metrics.jsonl"
+    evals = [{"step": r["step"], "wall_seconds": r["wall_seconds"], "falls": r["eval/falls"],
+              "episodes": r["eval/episodes"], "walk_fraction": r["eval/walk_fraction"], "return": r["eval/return"],
+              "score": r["eval/score"]} for r in read_records(log, "eval")]
+    logs = read_records(log, "log")
+    train = [{"step": r["step"], "average_reward": _finite_or_none(r.get("episodes/average_reward")),
+              "episode_length": _finite_or_none(r.get("episodes/length")),
+              "critic_loss": _finite_or_none(r.get("losses/critic")) if r.get("losses/critic") is not None else None,
+              "q": _finite_or_none(r.get("q/mean")) if r.get("q/mean") is not None else None,
+              "agent_sps": r.get("sps/agent")} for r in logs]
+    walk = next((e for e in evals if e["falls"] <= WALK_FALLS and e["walk_fraction"] >= WALK_SHARE), None)
+    last = evals[-5:]
+    # diverged: the learner's numbers left the finite range, or the critic's Q blew far past any return
+    diverged = any((r.get("losses/critic") is not None and not math.isfinite(r["losses/critic"]))
+                   or (r.get("q/mean") is not None and (not math.isfinite(r["q/mean"]) or abs(r["q/mean"]) > 1e4))
+                   for r in logs)
+    sps = [r["agent_sps"] for r in train if r["agent_sps"]]
+    return {
+        "eval": evals, "train": train,
+        "time_to_walk": None if walk is None else {"step": walk["step"], "wall_seconds": walk["wall_seconds"]},
+        "last5_falls": float(np.mean([e["falls"] for e in last])) if last else None,
+        "last5_episodes": last[0]["episodes"] if last else None,
+        "wall_seconds": evals[-1]["wall_seconds"] if evals else None,
+        "agent_sps": float(np.median(sps)) if sps else None,
+        "diverged": bool(diverged),
+    }
+
+
+# ----------------------------------------------------------------------------------------------
+# The run
+# ----------------------------------------------------------------------------------------------
+def git_revision() -> Dict[str, Any]:
+    def git(*args):
+        try:
+            return subprocess.run(["git", *args], cwd=REPO, capture_output=True, text=True, timeout=30).stdout.strip()
+        except (OSError, subprocess.SubprocessError):
+            return ""
+
+    return {"commit": git("rev-parse", "HEAD"), "dirty": bool(git("status", "--porcelain", "--untracked-files=no"))}
+
+
+def machine() -> Dict[str, Any]:
+    import os
+
+    import jax
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(), "python": sys.version.split()[0],
+            "jax": jax.__version__, "devices": [str(d) for d in jax.devices()]}
+
+
+def check_spec(exp: Experiment, folder: Path) -> Dict[str, Any]:
+    """The spec (with every arm's resolved config) written to, or checked against, spec.json."""
+    spec = {"experiment": spec_dict(exp),
+            "configs": {arm.name: to_dict(arm_config(exp, arm)) for arm in exp.arms}}
+    path = folder / "spec.json"
+    if path.is_file():
+        saved = json.loads(path.read_text())
+        if saved != json_safe(spec):
+            what = "the experiment" if saved.get("experiment") != spec_dict(exp) else "an arm's resolved config (the defaults changed)"
+            raise ExperimentError(f"experiment {exp.name}: {what} differs from the one in {path}; "
+                                  "pass another --root or remove that folder to start over")
+    else:
+        folder.mkdir(parents=True, exist_ok=True)
+        write_json(path, spec)
+    return spec
+
+
+def run(exp: Experiment, root: Path, say: Callable[[str], None] = print, train: bool = True) -> Dict[str, Any]:
+    """Train, evaluate and collect an experiment; returns (and writes) results.json's content.
+    `train=False` collects what is trained already and fails on a missing arm."""
+    exp.validate()
+    root = Path(root)
+    folder = root / exp.name
+    check_spec(exp, folder)
+    started = time.time()
+    store = root / "store"
+    arms = {}
+    for arm in exp.arms:
+        stored = train_arm(exp, arm, store, say) if train else StoredArm(store / arm_key(arm_config(exp, arm)),
+                                                                           arm_config(exp, arm))
+        missing = [s for s in exp.seeds if s not in stored.seed_dirs]
+        if missing:
+            raise ExperimentError(f"experiment {exp.name}, arm {arm.name}: seeds {missing} are not trained")
+        arms[arm.name] = stored
+    programs: Dict = {}
+    results_arms = {}
+    for arm in exp.arms:
+        stored = arms[arm.name]
+        say(f"[{exp.name}] evaluating arm {arm.name} ({len(exp.seeds)} seeds, {exp.protocol.episodes} episodes "
+            f"per checkpoint) from {stored.root}")
+        seeds = []
+        for seed in exp.seeds:
+            run_dir = stored.seed_dirs[seed]
+            seeds.append({"seed": seed, "run_dir": str(run_dir), **curves(run_dir),
+                          **evaluate_seed(stored, seed, exp.protocol, programs, say)})
+        results_arms[arm.name] = {"description": arm.description, "preset": arm.preset, "overrides": arm.overrides,
+                                  "store": str(stored.root), "config": to_dict(stored.config), "seeds": seeds}
+    results = {
+        "experiment": spec_dict(exp), "arms": results_arms, "git": git_revision(), "machine": machine(),
+        "command": " ".join(sys.argv), "collected": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "collect_seconds": time.time() - started,
+    }
+    write_json(folder / "results.json", results)
+    return results

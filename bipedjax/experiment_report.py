@@ -1,0 +1,367 @@
+"""An experiment's report: report.md and the figures, from its results.json
+(`bipedjax.experiment`), every aggregate over seeds through `bipedjax.seedstats` (rliable).
+
+report.md: the spec, per-seed numbers, one table per metric (each arm's n seeds, mean and IQM
+with 95% stratified-bootstrap intervals, the per-seed values), P(A > B) for the pairs the spec
+names, and the perturbation table. Figures (PNG):
+
+  curves_steps.png       in-training evaluations (falls of 20, res4 share, return) against agent steps,
+                         each arm's mean over seeds with a 95% bootstrap band
+  curves_wall.png        the same against the training program's wall-clock time
+  training_reward.png    the training episodes' 250-episode average reward against agent steps
+  final_metrics.png      the headline metrics: each arm's IQM with its 95% interval, and every seed
+  perturbations.png      episodes without a fall against perturbation size, per family, with bands
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Callable, Dict, List, NamedTuple, Optional, Sequence
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from bipedjax import seedstats
+
+class Metric(NamedTuple):
+    key: str
+    label: str
+    higher_is_better: Optional[bool]  # None: descriptive (no "better")
+    value: Callable[[Dict[str, Any]], Optional[float]]  # a seed's result -> its score
+    percent: bool = False
+    digits: int = 3
+
+
+def _eval(which: str, field: str):
+    return lambda seed: (seed["evaluations"].get(which) or {}).get(field)
+
+
+def _reward(which: str, stat: str):
+    return lambda seed: ((seed["evaluations"].get(which) or {}).get("reward") or {}).get(stat)
+
+
+def _walk_step(seed):
+    return None if seed["time_to_walk"] is None else seed["time_to_walk"]["step"]
+
+
+def _walk_minutes(seed):
+    return None if seed["time_to_walk"] is None else seed["time_to_walk"]["wall_seconds"] / 60.0
+
+
+def _final_average(seed):
+    values = [r["average_reward"] for r in seed["train"] if r["average_reward"] is not None]
+    return values[-1] if values else None
+
+
+METRICS = (
+    Metric("up_best_mjx", "episodes without a fall (best checkpoint, MJX)", True, _eval("best-mjx", "up_rate"), True),
+    Metric("up_best_mujoco", "episodes without a fall (best checkpoint, MuJoCo C)", True,
+           _eval("best-mujoco", "up_rate"), True),
+    Metric("res4_best_mjx", "res4 share (best checkpoint, MJX)", True, _eval("best-mjx", "res4_share"), True),
+    Metric("res4_best_mujoco", "res4 share (best checkpoint, MuJoCo C)", True, _eval("best-mujoco", "res4_share"), True),
+    Metric("up_latest_mjx", "episodes without a fall (latest checkpoint, MJX)", True,
+           _eval("latest-mjx", "up_rate"), True),
+    Metric("up_latest_mujoco", "episodes without a fall (latest checkpoint, MuJoCo C)", True,
+           _eval("latest-mujoco", "up_rate"), True),
+    Metric("res4_latest_mjx", "res4 share (latest checkpoint, MJX)", True, _eval("latest-mjx", "res4_share"), True),
+    Metric("speed_best_mjx", "forward speed, m/s (best, MJX)", None, _eval("best-mjx", "forward_speed")),
+    Metric("drift_best_mjx", "lateral drift, m (best, MJX)", False, _eval("best-mjx", "lateral_drift")),
+    Metric("torque_rms_best_mjx", "torque RMS, N m (best, MJX)", False, _eval("best-mjx", "torque_rms")),
+    Metric("cot_best_mjx", "cost of transport (best, MJX)", False, _eval("best-mjx", "cost_of_transport"), digits=2),
+    Metric("reward_mean_best_mjx", "episode reward mean (best, MJX)", True, _reward("best-mjx", "mean"), digits=2),
+    Metric("reward_median_best_mjx", "episode reward median (best, MJX)", None, _reward("best-mjx", "median"), digits=2),
+    Metric("reward_std_best_mjx", "episode reward std (best, MJX)", None, _reward("best-mjx", "std"), digits=2),
+    Metric("reward_min_best_mjx", "episode reward min (best, MJX)", None, _reward("best-mjx", "min"), digits=2),
+    Metric("reward_max_best_mjx", "episode reward max (best, MJX)", None, _reward("best-mjx", "max"), digits=2),
+    Metric("final_average_reward", "training average reward (last 250 episodes) at the end", True, _final_average,
+           digits=2),
+    Metric("last5_falls", "falls per in-training evaluation, mean of the last five", False, lambda s: s["last5_falls"],
+           digits=2),
+    Metric("walk_steps", "agent steps to the first in-training evaluation with <= 2 falls and res4 >= 70%", False,
+           _walk_step, digits=0),
+    Metric("walk_minutes", "minutes of the training program to that evaluation", False, _walk_minutes, digits=1),
+)
+METRIC_BY_KEY = {m.key: m for m in METRICS}
+PAIR_METRICS = ("up_best_mjx", "res4_best_mjx", "up_best_mujoco", "res4_best_mujoco", "up_latest_mjx",
+                "final_average_reward")
+"""The metrics that P(A > B) is given for, for every pair of the spec."""
+HEADLINE = ("up_best_mjx", "up_best_mujoco", "res4_best_mjx", "up_latest_mjx", "speed_best_mjx", "drift_best_mjx")
+
+
+def scores(results: Dict[str, Any], arm: str, metric: Metric) -> List[Optional[float]]:
+    """Per-seed scores of an arm; a diverged seed's evaluations stay in (they are what it does),
+    a missing one (never walked) is None."""
+    out = []
+    for seed in results["arms"][arm]["seeds"]:
+        v = metric.value(seed)
+        out.append(None if v is None else float(v))
+    return out
+
+
+def _fmt(v: Optional[float], metric: Metric) -> str:
+    if v is None or not math.isfinite(v):
+        return "–"
+    if metric.percent:
+        return f"{100 * v:.0f}%"
+    return f"{v:,.{metric.digits}f}"
+
+
+def _ci(ci, metric: Metric) -> str:
+    return f"[{_fmt(ci[0], metric)}, {_fmt(ci[1], metric)}]"
+
+
+def aggregates(results: Dict[str, Any]) -> Dict[str, Dict[str, seedstats.Aggregate]]:
+    """metric key -> arm -> Aggregate."""
+    return {m.key: {arm: seedstats.aggregate(scores(results, arm, m)) for arm in results["arms"]} for m in METRICS}
+
+
+def improvements(results: Dict[str, Any]) -> List[Dict[str, Any]]:
+    rows = []
+    for a, b in results["experiment"]["pairs"]:
+        for key in PAIR_METRICS:
+            m = METRIC_BY_KEY[key]
+            sa, sb = scores(results, a, m), scores(results, b, m)
+            if m.higher_is_better is False:
+                sa, sb = [None if v is None else -v for v in sa], [None if v is None else -v for v in sb]
+            p = seedstats.improvement(sa, sb)
+            rows.append({"metric": key, "a": a, "b": b, "probability": p.probability, "ci": p.ci, "n_a": p.n_x,
+                         "n_b": p.n_y, "verdict": seedstats.verdict(p).replace("X", a).replace("Y", b)})
+    return rows
+
+
+def markdown(results: Dict[str, Any], figures: Sequence[str] = ()) -> str:
+    exp = results["experiment"]
+    protocol = exp["protocol"]
+    aggs = aggregates(results)
+    lines = [f"# Experiment `{exp['name']}`", "", exp["description"], "",
+             f"- Command: `{results['command']}`; collected {results['collected']}",
+             f"- Code: git {results['git']['commit'][:12]}" + (" (with uncommitted changes)" if results["git"]["dirty"] else ""),
+             f"- Machine: {results['machine']['cpu']}, {results['machine']['cores']} cores, jax {results['machine']['jax']}",
+             f"- Seeds {exp['seeds'][0]}–{exp['seeds'][-1]} ({len(exp['seeds'])} per arm, all of an arm in one "
+             f"`--num-seeds` program), {exp['total_steps']:,} agent steps per seed",
+             f"- Evaluation: {protocol['episodes']} deterministic episodes per checkpoint on fixed keys (seed "
+             f"{protocol['seed']}), parameter noise as in training, checkpoints {', '.join(protocol['checkpoints'])} "
+             f"on {', '.join(protocol['backends'])}; perturbations on the best checkpoint, MJX",
+             "- Intervals: 95% stratified bootstrap over seeds (rliable), IQM = interquartile mean; with 3 seeds the "
+             "IQM is the mean, and an interval says how far the few seeds spread, not more.", "",
+             "## Arms", "", "| arm | base | overrides | training wall-clock (program) | agent steps/s (program) |",
+             "|---|---|---|---:|---:|"]
+    for name, arm in results["arms"].items():
+        walls = [s["wall_seconds"] for s in arm["seeds"] if s["wall_seconds"]]
+        sps = [s["agent_sps"] for s in arm["seeds"] if s["agent_sps"]]
+        overrides = ", ".join(f"`{k}={v}`" for k, v in arm["overrides"].items()) or "–"
+        lines.append(f"| {name} | {arm['preset'] or 'defaults'} | {overrides} | "
+                     f"{max(walls) / 60 if walls else float('nan'):.1f} min | {np.median(sps) if sps else float('nan'):,.0f} |")
+    lines += ["", "## Per seed", "",
+              "| arm | seed | best step | up MJX | res4 MJX | up C | res4 C | latest step | latest up MJX | latest up C | "
+              "last-5 falls (of 20) | walks from | diverged |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+    pct = METRIC_BY_KEY["up_best_mjx"]
+    for name, arm in results["arms"].items():
+        for s in arm["seeds"]:
+            ev = s["evaluations"]
+            g = lambda k, f: (ev.get(k) or {}).get(f)  # noqa: E731
+            walk = "never" if s["time_to_walk"] is None else f"{s['time_to_walk']['step']:,}"
+            last5 = "–" if s["last5_falls"] is None else f"{s['last5_falls']:.1f}"
+            lines.append(
+                f"| {name} | {s['seed']} | {g('best-mjx', 'step') or 0:,} | {_fmt(g('best-mjx', 'up_rate'), pct)} | "
+                f"{_fmt(g('best-mjx', 'res4_share'), pct)} | {_fmt(g('best-mujoco', 'up_rate'), pct)} | "
+                f"{_fmt(g('best-mujoco', 'res4_share'), pct)} | {g('latest-mjx', 'step') or 0:,} | "
+                f"{_fmt(g('latest-mjx', 'up_rate'), pct)} | {_fmt(g('latest-mujoco', 'up_rate'), pct)} | "
+                f"{last5} | "
+                f"{walk} | {'yes' if s['diverged'] else 'no'} |")
+    lines += ["", "## Metrics over seeds", ""]
+    for m in METRICS:
+        rows = aggs[m.key]
+        if all(a.n == 0 for a in rows.values()):
+            continue
+        better = "" if m.higher_is_better is None else (" (higher is better)" if m.higher_is_better else " (lower is better)")
+        lines += [f"### {m.label}{better}", "", "| arm | n | mean | 95% CI | IQM | 95% CI | per seed |",
+                  "|---|---:|---:|---|---:|---|---|"]
+        for arm, a in rows.items():
+            n = f"{a.n}" + (f" (+{a.n_nonfinite} without a value)" if a.n_nonfinite else "")
+            per_seed = ", ".join(_fmt(v, m) for v in scores(results, arm, m))
+            lines.append(f"| {arm} | {n} | {_fmt(a.mean, m)} | {_ci(a.mean_ci, m)} | {_fmt(a.iqm, m)} | "
+                         f"{_ci(a.iqm_ci, m)} | {per_seed} |")
+        lines.append("")
+    pairs = improvements(results)
+    if pairs:
+        lines += ["## Probability of improvement", "",
+                  "P(A > B): the chance that a seed of arm A scores better than a seed of arm B (ties count one "
+                  "half; for lower-is-better metrics, lower), with its 95% bootstrap interval. An interval that "
+                  "holds 0.5 means: cannot tell at this n.", "",
+                  "| metric | A | B | P(A > B) | 95% CI | n A, n B | verdict |", "|---|---|---|---:|---|---|---|"]
+        for r in pairs:
+            lines.append(f"| {r['metric']} | {r['a']} | {r['b']} | {r['probability']:.2f} | "
+                         f"[{r['ci'][0]:.2f}, {r['ci'][1]:.2f}] | {r['n_a']}, {r['n_b']} | {r['verdict']} |")
+        lines.append("")
+    perturbation_names = list(dict.fromkeys(p["name"] for p in protocol["perturbations"]))
+    if perturbation_names:
+        arms = list(results["arms"])
+        lines += ["## Perturbations (best checkpoint, MJX): episodes without a fall, mean [95% CI] over seeds", "",
+                  "| perturbation | " + " | ".join(arms) + " |", "|---|" + "---|" * len(arms)]
+        up = METRIC_BY_KEY["up_best_mjx"]
+        for p in ["none"] + perturbation_names:
+            cells = []
+            for arm in arms:
+                values = [(s["evaluations"]["best-mjx"] if p == "none" else s["perturbations"][p])["up_rate"]
+                          for s in results["arms"][arm]["seeds"]]
+                a = seedstats.aggregate(values)
+                cells.append(f"{_fmt(a.mean, up)} {_ci(a.mean_ci, up)}")
+            lines.append(f"| {p} | " + " | ".join(cells) + " |")
+        lines.append("")
+    if figures:
+        lines += ["## Figures", ""] + [f"![{Path(f).stem}]({Path(f).name})" for f in figures] + [""]
+    return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------------------------
+# Figures
+# ----------------------------------------------------------------------------------------------
+def _figure(nrows, ncols, figsize):
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig, np.atleast_1d(fig.subplots(nrows, ncols, squeeze=False)).reshape(nrows, ncols)
+
+
+def _band(ax, x, per_seed: np.ndarray, label: str, color):
+    """Mean over seeds (rows of per_seed) with a 95% bootstrap band, point by point."""
+    mean, low, high = seedstats.mean_band(per_seed)
+    ax.plot(x, mean, color=color, label=f"{label} (n={per_seed.shape[0]})")
+    ax.fill_between(x, low, high, color=color, alpha=0.2, linewidth=0)
+
+
+CURVES = (("falls", "falls (of the evaluation's episodes)"), ("walk_fraction", "res4 share"), ("return", "return"))
+
+
+def _eval_grid(seeds, along: str, points: int = 40):
+    """The seeds' in-training evaluations on a common grid along `along` (step or wall_seconds):
+    (x, {field: (n_seeds, points)})."""
+    ends = [s["eval"][-1][along] for s in seeds if s["eval"]]
+    if not ends:
+        return None, {}
+    x = np.linspace(0.0, min(ends), points)
+    out = {}
+    for field, _ in CURVES:
+        rows = []
+        for s in seeds:
+            xs = np.asarray([e[along] for e in s["eval"]], np.float64)
+            ys = np.asarray([e[field] for e in s["eval"]], np.float64)
+            rows.append(np.interp(x, xs, ys, left=np.nan))
+        out[field] = np.asarray(rows)
+    return x, out
+
+
+def plot_curves(results: Dict[str, Any], along: str, path: Path) -> Path:
+    fig, axes = _figure(1, len(CURVES), (15, 4.2))
+    for i, (arm, data) in enumerate(results["arms"].items()):
+        x, grid = _eval_grid(data["seeds"], along)
+        if x is None:
+            continue
+        x = x / 1e6 if along == "step" else x / 60.0
+        for ax, (field, _) in zip(axes[0], CURVES):
+            _band(ax, x, grid[field], arm, f"C{i}")
+    for ax, (_, label) in zip(axes[0], CURVES):
+        ax.set_xlabel("agent steps per seed (millions)" if along == "step" else "training program wall-clock (min)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=8)
+    fig.suptitle(f"{results['experiment']['name']}: in-training evaluations, mean over seeds with 95% bootstrap bands")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    return path
+
+
+def plot_training_reward(results: Dict[str, Any], path: Path) -> Path:
+    fig, axes = _figure(1, 1, (8, 4.5))
+    ax = axes[0][0]
+    for i, (arm, data) in enumerate(results["arms"].items()):
+        seeds = [s for s in data["seeds"] if s["train"]]
+        if not seeds:
+            continue
+        end = min(s["train"][-1]["step"] for s in seeds)
+        x = np.linspace(0, end, 40)
+        rows = []
+        for s in seeds:
+            pts = [(r["step"], r["average_reward"]) for r in s["train"] if r["average_reward"] is not None]
+            xs, ys = (np.asarray(v, np.float64) for v in zip(*pts)) if pts else (np.zeros(1), np.full(1, np.nan))
+            rows.append(np.interp(x, xs, ys, left=np.nan))
+        _band(ax, x / 1e6, np.asarray(rows), arm, f"C{i}")
+    ax.set_xlabel("agent steps per seed (millions)")
+    ax.set_ylabel("average training episode reward (last 250)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"{results['experiment']['name']}: training reward, mean over seeds with 95% bands")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    return path
+
+
+def plot_final(results: Dict[str, Any], aggs, path: Path) -> Path:
+    keys = [k for k in HEADLINE if any(a.n for a in aggs[k].values())]
+    fig, axes = _figure(1, len(keys), (3.2 * len(keys), 0.6 * len(results["arms"]) + 2.2))
+    arms = list(results["arms"])
+    for ax, key in zip(axes[0], keys):
+        m = METRIC_BY_KEY[key]
+        scale = 100.0 if m.percent else 1.0
+        for y, arm in enumerate(arms):
+            a = aggs[key][arm]
+            if a.n:
+                ax.errorbar([a.iqm * scale], [y], xerr=[[(a.iqm - a.iqm_ci[0]) * scale], [(a.iqm_ci[1] - a.iqm) * scale]],
+                            fmt="o", color=f"C{y}", capsize=4)
+                ax.plot(np.asarray(a.values) * scale, [y] * len(a.values), "x", color="k", alpha=0.5, markersize=5)
+        ax.set_yticks(range(len(arms)))
+        ax.set_yticklabels(arms if ax is axes[0][0] else [""] * len(arms))
+        ax.set_ylim(-0.6, len(arms) - 0.4)
+        ax.set_title(m.label.replace(" (", "\n("), fontsize=8)
+        ax.grid(axis="x", alpha=0.3)
+    fig.suptitle("IQM with 95% stratified-bootstrap interval (o), every seed (x)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    return path
+
+
+def plot_perturbations(results: Dict[str, Any], path: Path) -> Optional[Path]:
+    perturbations = results["experiment"]["protocol"]["perturbations"]
+    families = list(dict.fromkeys(p["family"] for p in perturbations))
+    if not families:
+        return None
+    fig, axes = _figure(1, len(families), (3.6 * len(families), 3.8))
+    for ax, family in zip(axes[0], families):
+        members = sorted((p for p in perturbations if p["family"] == family), key=lambda p: p["size"])
+        baseline = members[0].get("baseline_size")
+        for i, (arm, data) in enumerate(results["arms"].items()):
+            points = [(p["size"], [s["perturbations"][p["name"]]["up_rate"] for s in data["seeds"]]) for p in members]
+            if baseline is not None:
+                points.append((baseline, [s["evaluations"]["best-mjx"]["up_rate"] for s in data["seeds"]]))
+            points.sort(key=lambda p: p[0])
+            x = np.asarray([p[0] for p in points])
+            _band(ax, x, 100.0 * np.asarray([p[1] for p in points]).T, arm, f"C{i}")
+            ax.plot(x, [100.0 * np.mean(p[1]) for p in points], "o", color=f"C{i}", markersize=4)
+        ax.set_title(family)
+        ax.set_xlabel(members[0].get("unit", "size"))
+        ax.set_ylabel("episodes without a fall, %")
+        ax.set_ylim(-5, 105)
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=7)
+    fig.suptitle("Falls against perturbation size (best checkpoint, MJX): mean over seeds, 95% bands")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    return path
+
+
+def write(results: Dict[str, Any], folder: Path) -> List[Path]:
+    """report.md and the figures into `folder`; returns the paths written."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    aggs = aggregates(results)
+    figures = [plot_curves(results, "step", folder / "curves_steps.png"),
+               plot_curves(results, "wall_seconds", folder / "curves_wall.png"),
+               plot_training_reward(results, folder / "training_reward.png"),
+               plot_final(results, aggs, folder / "final_metrics.png")]
+    perturbed = plot_perturbations(results, folder / "perturbations.png")
+    figures += [perturbed] if perturbed else []
+    (folder / "report.md").write_text(markdown(results, [p.name for p in figures]) + "\n")
+    return [folder / "report.md", *figures]

@@ -1,0 +1,103 @@
+"""The built-in experiments: `python experiment.py NAME` (`experiment.py --list`).
+
+  recipe       the default run over seeds 0-4: what the README states the default run gives
+  c1-rewards   the paper's claim that r3 gives a better gait than r1 and r2 (default learner)
+  c2-agents    Fig. 14: DDPG with r2 against TD3 with r1, at the paper's learner settings and at
+               the project's recipe
+  c3-noise     parameter-space noise makes the policy robust: noise on, off, and on with the body
+               dimension terms, each under the full perturbation set
+  c4-stats     Fig. 5's reward statistics (mean 16.03, median 8.86, std 29.83, min -141.24,
+               max 150.57) of the paper's setting (`--preset paper`)
+
+Each runs at the default run's budget; arms without overrides are the default recipe, which the
+store trains once for every experiment that uses it (`bipedjax.experiment`).
+"""
+
+from __future__ import annotations
+
+from typing import Dict, Tuple
+
+from bipedjax.experiment import Arm, Experiment, Perturbation, Protocol
+
+BUDGET = 2_000_000
+"""Agent steps per seed: the default run's (`TrainConfig.total_steps`)."""
+
+
+def _scale(kind: str, label: str, factors) -> Tuple[Perturbation, ...]:
+    return tuple(Perturbation(f"{label} x{f:g}", label, f, (f"physics.{kind}={f}",), baseline_size=1.0)
+                 for f in factors)
+
+
+def _dimension_noise(stds) -> Tuple[Perturbation, ...]:
+    """Leg lengths, foot and torso sizes drawn per episode with this std (off in training by default)."""
+    return tuple(Perturbation(f"body dimensions std {s:g}", "body dimensions", s,
+                              ("randomize.leg_length=true", f"randomize.leg_length_std={s}",
+                               "randomize.foot_size=true", f"randomize.foot_size_std={s}",
+                               "randomize.torso_size=true", f"randomize.torso_size_std={s}"),
+                              baseline_size=0.0, unit="std of the relative size noise")
+                 for s in stds)
+
+
+FULL_PERTURBATIONS = (_scale("friction", "friction", (0.5, 0.7, 1.5, 2.0))
+                      + _scale("contact_stiffness", "contact stiffness", (0.5, 2.0))
+                      + _scale("contact_damping", "contact damping", (0.5, 2.0))
+                      + _scale("mass", "link masses", (0.8, 1.25))
+                      + _dimension_noise((0.1, 0.2)))
+"""At and beyond the training noise (std 0.1 on contact stiffness, damping and friction; none on
+masses and dimensions by default): a factor on every episode's drawn value, or a dimension noise."""
+SHORT_PERTURBATIONS = _scale("friction", "friction", (0.5,)) + _scale("mass", "link masses", (1.25,)) \
+    + _dimension_noise((0.1,))
+"""Three of them, for the experiments whose question is not robustness."""
+
+DEFAULT = Arm("default", description="the default recipe (train.py on defaults)")
+
+
+def _protocol(perturbations=SHORT_PERTURBATIONS) -> Protocol:
+    return Protocol(episodes=50, seed=0, perturbations=perturbations)
+
+
+EXPERIMENTS: Dict[str, Experiment] = {
+    "recipe": Experiment(
+        name="recipe", description="The default run (`python train.py --seed k`) over seeds 0-4.",
+        arms=(DEFAULT,), seeds=(0, 1, 2, 3, 4), total_steps=BUDGET, protocol=_protocol()),
+    "c1-rewards": Experiment(
+        name="c1-rewards",
+        description="Claim C1 (the paper): r3 gives a better gait than r1 and r2. The default learner with "
+                    "each reward (r1 is the default).",
+        arms=(Arm("r1", description="the default recipe (r1)"), Arm("r2", {"reward.name": "r2"}),
+              Arm("r3", {"reward.name": "r3"})),
+        seeds=(0, 1, 2), total_steps=BUDGET, protocol=_protocol(), pairs=(("r3", "r1"), ("r3", "r2"), ("r2", "r1"))),
+    "c2-agents": Experiment(
+        name="c2-agents",
+        description="Claim C2 (the paper's Fig. 14): DDPG with r2 reaches a mean reward of 16.03, TD3 with r1 "
+                    "15.04. Both at the paper's learner settings (`--preset paper`: DDPG of Table 1, 400-300, "
+                    "Adam 1e-3, the MathWorks reset) and both at the project's recipe.",
+        arms=(Arm("ddpg-r2-paper", {"reward.name": "r2"}, preset="paper"),
+              Arm("td3-r1-paper", {"reward.name": "r1", "agent.algo": "td3"}, preset="paper"),
+              Arm("ddpg-r2-recipe", {"reward.name": "r2", "agent.algo": "ddpg"}),
+              Arm("td3-r1-recipe", description="the default recipe (TD3, r1)")),
+        seeds=(0, 1, 2), total_steps=BUDGET, protocol=_protocol(),
+        pairs=(("ddpg-r2-paper", "td3-r1-paper"), ("ddpg-r2-recipe", "td3-r1-recipe"))),
+    "c3-noise": Experiment(
+        name="c3-noise",
+        description="Claim C3 (the paper): parameter-space noise makes the policy robust. The default recipe "
+                    "with parameter noise on (contact stiffness, damping, friction; the default), off, and on "
+                    "with the body-dimension terms (leg lengths, foot and torso sizes, masses), each evaluated "
+                    "over the full perturbation set.",
+        arms=(Arm("noise-on", description="the default recipe"),
+              Arm("noise-off", {"randomize.enabled": False}),
+              Arm("noise-on-dims", {"randomize.leg_length": True, "randomize.foot_size": True,
+                                    "randomize.torso_size": True, "randomize.mass": True})),
+        seeds=(0, 1, 2), total_steps=BUDGET, protocol=_protocol(FULL_PERTURBATIONS),
+        pairs=(("noise-on", "noise-off"), ("noise-on-dims", "noise-on"))),
+    "c4-stats": Experiment(
+        name="c4-stats",
+        description="Claim C4 (the paper's Fig. 5): the episode reward statistics of the paper's setting, mean "
+                    "16.03, median 8.86, std 29.83, min -141.24, max 150.57, here with intervals over seeds.",
+        arms=(Arm("paper", preset="paper", description="--preset paper (DDPG, r3, 400-300, the MathWorks reset)"),),
+        seeds=(0, 1, 2), total_steps=BUDGET, protocol=_protocol()),
+}
+"""The built-in experiments by name."""
+
+PAPER_FIG5 = {"mean": 16.03, "median": 8.86, "std": 29.83, "min": -141.24, "max": 150.57}
+"""The paper's reward statistics of its modified reward (Fig. 5)."""

@@ -1,0 +1,135 @@
+"""The experiment runner end to end on a tiny spec: 2 arms x 2 seeds, a few dozen steps, 2 episodes
+per checkpoint on both engines and one perturbation. results.json has every seed, report.md has
+the intervals, a run killed after its first arm resumes without retraining it, a changed spec is
+refused, and the command line reports in one line."""
+
+import json
+
+import pytest
+
+from bipedjax import experiment_report, trainer
+from bipedjax.experiment import Arm, Experiment, ExperimentError, Perturbation, Protocol, arm_key, arm_config, run
+
+TINY = {"env.episode_seconds": 0.25, "agent.actor_hidden": (32, 32), "agent.critic_hidden": (32, 32),
+        "agent.batch_size": 16}
+TRAIN = {"num_envs": 2, "chunk_iterations": 5, "warmup_steps": 8, "replay_capacity": 64, "log_interval": 10,
+         "checkpoint_interval": 10, "eval_interval": 10, "eval_episodes": 2, "tensorboard": False}
+
+
+def _spec(**changes):
+    spec = dict(
+        name="tiny", description="a tiny experiment for the tests",
+        # the arms differ in the in-training evaluation's episode keys only, a setting outside the
+        # compiled program: one training program and one rollout program serve both (compile time)
+        arms=(Arm("a", dict(TINY)), Arm("b", {**TINY, "train.eval_seed": 7})),
+        seeds=(0, 1), total_steps=30, pairs=(("b", "a"),), train=dict(TRAIN),
+        protocol=Protocol(episodes=2, perturbations=(
+            Perturbation("friction x0.5", "friction", 0.5, ("physics.friction=0.5",), baseline_size=1.0),)))
+    spec.update(changes)
+    return Experiment(**spec)
+
+
+class Killed(Exception):
+    pass
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """The experiment killed as its second arm starts training, then the same command again."""
+    root = tmp_path_factory.mktemp("experiments")
+    exp = _spec()
+    runs = []
+    original = trainer.run
+
+    def counting(config, **kw):
+        runs.append(config.train.eval_seed)
+        if len(runs) == 2 and not getattr(counting, "resumed", False):
+            raise Killed  # the machine went down as arm 2 started
+        return original(config, **kw)
+
+    trainer.run = counting
+    try:
+        with pytest.raises(Killed):
+            run(exp, root, say=lambda msg: None)
+        counting.resumed = True
+        results = run(exp, root, say=lambda msg: None)
+    finally:
+        trainer.run = original
+    return exp, root, results, runs
+
+
+@pytest.mark.e2e
+def test_killed_after_the_first_arm_resumes_without_retraining_it(tiny_run):
+    exp, root, results, runs = tiny_run
+    assert runs == [1000, 7, 7]  # arm a trained once; arm b killed as it started, then trained
+    key = arm_key(arm_config(exp, exp.arms[0]))
+    assert (root / "store" / key / "s0-2" / "seed_1").is_dir()
+
+
+@pytest.mark.e2e
+def test_results_hold_every_seed_and_its_evaluations(tiny_run):
+    exp, root, results, _ = tiny_run
+    saved = json.loads((root / "tiny" / "results.json").read_text())
+    assert set(saved["arms"]) == {"a", "b"} and saved["git"]["commit"] and saved["machine"]["cores"] >= 1
+    assert saved["experiment"]["seeds"] == [0, 1]
+    for arm in saved["arms"].values():
+        assert [s["seed"] for s in arm["seeds"]] == [0, 1]
+        for s in arm["seeds"]:
+            assert set(s["evaluations"]) == {"best-mjx", "best-mujoco", "latest-mjx", "latest-mujoco"}
+            for e in s["evaluations"].values():
+                assert e["episodes"] == 2 and 0.0 <= e["up_rate"] <= 1.0
+            assert s["evaluations"]["latest-mjx"]["step"] == 30
+            assert s["perturbations"]["friction x0.5"]["episodes"] == 2
+            assert [e["step"] for e in s["eval"]] == [10, 20, 30] and s["train"]
+
+
+@pytest.mark.e2e
+def test_report_has_intervals_pairs_and_figures(tiny_run, tmp_path):
+    _, _, results, _ = tiny_run
+    written = experiment_report.write(results, tmp_path)
+    text = (tmp_path / "report.md").read_text()
+    assert "95% CI" in text and "IQM" in text and "| b | a |" in text and "friction x0.5" in text
+    assert "### episodes without a fall (best checkpoint, MJX)" in text
+    for name in ("curves_steps.png", "curves_wall.png", "training_reward.png", "final_metrics.png",
+                 "perturbations.png"):
+        assert (tmp_path / name).stat().st_size > 5_000, name
+    assert len(written) == 6
+
+
+@pytest.mark.e2e
+def test_evaluations_are_read_back_and_a_changed_spec_is_refused(tiny_run):
+    exp, root, _, _ = tiny_run
+    runs = []
+    original = trainer.run
+    trainer.run = lambda config, **kw: runs.append(config) or original(config, **kw)
+    try:
+        again = run(exp, root, say=lambda msg: None)
+    finally:
+        trainer.run = original
+    assert runs == []  # every arm finished: nothing trains
+    assert again["arms"]["a"]["seeds"][0]["evaluations"] == tiny_run[2]["arms"]["a"]["seeds"][0]["evaluations"]
+    with pytest.raises(ExperimentError, match="differs from the one in"):
+        run(_spec(seeds=(0, 1, 2)), root, say=lambda msg: None)
+    with pytest.raises(ExperimentError, match="unknown config key"):
+        run(_spec(name="bad", arms=(Arm("x", {"agent.nope": 1}),), pairs=()), root, say=lambda msg: None)
+
+
+def test_command_line_lists_and_refuses_in_one_line(capsys):
+    import experiment
+
+    assert experiment.main(["--list"]) == 0
+    out = capsys.readouterr().out
+    for name in ("recipe", "c1-rewards", "c2-agents", "c3-noise", "c4-stats"):
+        assert name in out
+    assert experiment.main(["nope"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown experiment 'nope'" in err[0]
+
+
+def test_the_built_in_experiments_are_valid():
+    from bipedjax.experiments import EXPERIMENTS
+
+    for exp in EXPERIMENTS.values():
+        exp.validate()
+        assert len(exp.seeds) >= (5 if exp.name == "recipe" else 3)
+        assert exp.protocol.episodes >= 50

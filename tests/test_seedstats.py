@@ -1,0 +1,52 @@
+"""Statistics over seeds (rliable) against hand computations."""
+
+import math
+
+import numpy as np
+import pytest
+
+from bipedjax import seedstats
+
+
+def test_iqm_of_known_numbers():
+    # eight seeds: the IQM drops the lowest two and the highest two (25% each side)
+    a = seedstats.aggregate([1, 2, 3, 4, 5, 6, 7, 100])
+    assert a.iqm == pytest.approx((3 + 4 + 5 + 6) / 4)
+    assert a.mean == pytest.approx(128 / 8)
+    assert a.n == 8 and a.n_nonfinite == 0
+    # four seeds: one from each side
+    assert seedstats.aggregate([0.0, 1.0, 2.0, 10.0]).iqm == pytest.approx(1.5)
+
+
+def test_bootstrap_interval_holds_the_mean_and_shrinks_with_more_seeds():
+    spread = [0.5, 0.6, 0.8, 0.9]
+    few, many = seedstats.aggregate(spread), seedstats.aggregate(spread * 16)  # the same spread, 16x the seeds
+    for a in (few, many):
+        assert a.mean_ci[0] <= a.mean <= a.mean_ci[1]
+        assert a.iqm_ci[0] <= a.iqm <= a.iqm_ci[1]
+    # the interval of a mean narrows as 1 / sqrt(n): a quarter with 16 times the seeds
+    width = lambda a: a.mean_ci[1] - a.mean_ci[0]  # noqa: E731
+    assert width(many) == pytest.approx(width(few) / 4, rel=0.3)
+    # and for many seeds it is close to the normal approximation +-1.96 sigma / sqrt(n)
+    assert width(many) == pytest.approx(2 * 1.96 * np.std(many.values) / math.sqrt(64), rel=0.1)
+
+
+def test_probability_of_improvement():
+    same = seedstats.improvement([0.8, 0.9, 1.0], [0.8, 0.9, 1.0])
+    assert same.probability == 0.5 and same.ci == (0.5, 0.5)
+    assert seedstats.improvement([2, 3, 4], [0, 1, 1.5]).probability == 1.0
+    # by hand: pairs (x > y) of x = (1, 3), y = (2, 2): 1 > 2 no, 3 > 2 yes, twice each -> 2 / 4
+    assert seedstats.improvement([1, 3], [2, 2]).probability == pytest.approx(0.5)
+    # a tie counts one half: x = (1, 2), y = (1,): 0.5 + 1 over 2
+    assert seedstats.improvement([1, 2], [1]).probability == pytest.approx(0.75)
+    p = seedstats.improvement([5, 6, 7, 1], [1, 2, 3, 5])
+    assert p.ci[0] <= p.probability <= p.ci[1]
+    assert seedstats.verdict(p) == "cannot tell at this n"
+    assert seedstats.verdict(seedstats.Improvement(0.9, (0.6, 1.0), 5, 5)) == "X better"
+
+
+def test_nonfinite_seeds_are_counted_not_used():
+    a = seedstats.aggregate([1.0, float("nan"), 3.0, None])
+    assert (a.n, a.n_nonfinite, a.mean) == (2, 2, 2.0)
+    empty = seedstats.aggregate([float("nan")])
+    assert empty.n == 0 and math.isnan(empty.mean)
