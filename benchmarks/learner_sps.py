@@ -1,5 +1,5 @@
-"""TD3 (the default learner) beside DDPG: what an update and a training iteration cost, at the
-same batch and networks, in one run.
+"""TD3 (the default learner) beside DDPG and the distributional TD3: what an update and a training
+iteration cost, at the same batch and networks, in one run.
 
     python benchmarks/learner_sps.py                          # 400-300 and 256-256 nets, 1 and 2 seeds
     python benchmarks/learner_sps.py --quick --json /tmp/learner_sps.json
@@ -14,6 +14,8 @@ learns `updates_per_step` updates of the default minibatch):
               update count, which under the seed vmap (a batched count) becomes a select that
               computes the actor update at every critic update; the baseline that shows the
               grouped scan makes the delay real
+  td3c51      TD3 with the distributional C51 critic (`--algo td3c51`, its default support of
+              `config.algos.td3c51`: a 101-logit critic head and the categorical projection)
 They are compiled first (`compile_s`: the chunk's, `update_compile_s`: the update-only
 program's, both by `common.compile_timed`), then timed in interleaved rounds after a warm-up call, each call ended by
 block_until_ready; figures are medians of `--repeats` rounds. Reported per line: agent steps/s,
@@ -85,7 +87,7 @@ def _update_only(learner, cfg: Config):
 def measure(hidden: Sequence[int], num_seeds: int, iterations: int, repeats: int, quick: bool) -> List[Dict[str, Any]]:
     """One line per variant for one network size and seed count, timed interleaved."""
     variants = {}
-    for name, algo in (("ddpg", "ddpg"), ("td3", "td3"), ("td3_cond", "td3")):
+    for name, algo in (("ddpg", "ddpg"), ("td3", "td3"), ("td3_cond", "td3"), ("td3c51", "td3c51")):
         cfg = _config(algo, hidden, num_seeds, iterations, quick)
         learner = TD3WithCond(cfg, OBS_SIZE, ACTION_SIZE) if name == "td3_cond" else program.biped_learner(cfg)
         fns = program.make_train(cfg, learner)

@@ -49,6 +49,37 @@ class AgentState:
     critic_opt_state: Any
     updates: jax.Array  # () int32, gradient updates done
     average_actor_params: Any = None  # the Polyak-averaged actor (agent.policy_average > 0), else None
+    obs_stats: Any = None  # ObsStats of the observations trained on (agent.normalize_observations), else None
+
+
+@struct.dataclass
+class ObsStats:
+    """Running mean and variance of the observations the learner has trained on (Chan et al.'s
+    parallel update over each minibatch)."""
+
+    count: jax.Array  # ()
+    mean: jax.Array  # (obs_dim,)
+    var: jax.Array  # (obs_dim,)
+
+    @classmethod
+    def initial(cls, obs_size: int) -> "ObsStats":
+        # a tiny prior count: the first minibatch sets the statistics
+        return cls(jnp.full((), 1e-4, jnp.float32), jnp.zeros(obs_size, jnp.float32), jnp.ones(obs_size, jnp.float32))
+
+    def add(self, obs: jax.Array) -> "ObsStats":
+        """With a batch (N, obs_dim) of observations."""
+        n = jnp.float32(obs.shape[0])
+        total = self.count + n
+        delta = jnp.mean(obs, 0) - self.mean
+        m2 = self.var * self.count + jnp.var(obs, 0) * n + jnp.square(delta) * self.count * n / total
+        return ObsStats(count=total, mean=self.mean + delta * n / total, var=m2 / total)
+
+    def normalize(self, obs: jax.Array) -> jax.Array:
+        return jnp.clip((obs - self.mean) / jnp.sqrt(self.var + 1e-6), -OBS_CLIP, OBS_CLIP)
+
+
+OBS_CLIP = 10.0
+"""Normalized observations are clipped to +-this many standard deviations."""
 
 
 class CriticStats(NamedTuple):
@@ -112,31 +143,57 @@ class DDPG(ActionNoiseExploration):
             critic_opt_state=self.init_critic_opt(critic_params),
             updates=jnp.zeros((), jnp.int32),
             average_actor_params=actor_params if self.cfg.policy_average > 0 else None,
+            obs_stats=ObsStats.initial(self.obs_size) if self.cfg.normalize_observations else None,
         )
 
     # acting ------------------------------------------------------------------------------
-    def policy(self, actor_params, obs: jax.Array) -> jax.Array:
-        """The deterministic action mu(obs), (..., obs_dim) -> (..., action_dim)."""
+    def act(self, actor_params, obs: jax.Array) -> jax.Array:
+        """mu(obs) of the actor network on observations as the networks see them (normalized
+        with `agent.normalize_observations`), (..., obs_dim) -> (..., action_dim)."""
         return self.actor.apply(actor_params, obs)
 
+    def policy(self, params, obs: jax.Array) -> jax.Array:
+        """The deterministic action for raw observations: `params` are `policy_params`' (the actor,
+        or the actor and the observation statistics)."""
+        if self.cfg.normalize_observations:
+            return self.act(params["actor"], params["obs_stats"].normalize(obs))
+        return self.act(params, obs)
+
+    def _bundle(self, state: AgentState, actor_params):
+        return {"actor": actor_params, "obs_stats": state.obs_stats} if self.cfg.normalize_observations else actor_params
+
     def policy_params(self, state: AgentState):
-        """The run's policy: the averaged actor when `agent.policy_average` > 0, else the online one."""
-        return state.average_actor_params if self.cfg.policy_average > 0 else state.actor_params
+        """The run's policy: the averaged actor when `agent.policy_average` > 0, else the online one
+        (with the observation statistics when normalizing)."""
+        return self._bundle(state, state.average_actor_params if self.cfg.policy_average > 0 else state.actor_params)
 
     def acting_params(self, state: AgentState):
         """The actor that explores: the online one, or the averaged one with `agent.act_with_average`."""
-        return state.average_actor_params if self.cfg.act_with_average else state.actor_params
+        return self._bundle(state, state.average_actor_params if self.cfg.act_with_average else state.actor_params)
+
+    def observe(self, state: AgentState, obs: jax.Array) -> jax.Array:
+        """Raw observations as the networks see them."""
+        return state.obs_stats.normalize(obs) if self.cfg.normalize_observations else obs
 
     def q_value(self, critic_params, obs: jax.Array, action: jax.Array) -> jax.Array:
         return self.critic.apply(critic_params, obs, action)
 
     def critic_value(self, state: AgentState, obs: jax.Array, action: jax.Array) -> jax.Array:
-        return self.q_value(state.critic_params, obs, action)
+        return self.q_value(state.critic_params, self.observe(state, obs), action)
+
+    def prepare(self, state: AgentState, batch: Transition) -> Tuple[AgentState, Transition]:
+        """Before an update: with `agent.normalize_observations`, add the minibatch's observations
+        to the running statistics and normalize them (both obs and next_obs) with them."""
+        if not self.cfg.normalize_observations:
+            return state, batch
+        stats = state.obs_stats.add(batch.obs)
+        return state.replace(obs_stats=stats), batch.replace(obs=stats.normalize(batch.obs),
+                                                             next_obs=stats.normalize(batch.next_obs))
 
     # losses ------------------------------------------------------------------------------
     def critic_target(self, state: AgentState, batch: Transition, key: jax.Array = None) -> jax.Array:
         """y = r + gamma (1 - done) Q'(s', mu'(s')): truncations bootstrap, terminations do not."""
-        next_action = self.policy(state.target_actor_params, batch.next_obs)
+        next_action = self.act(state.target_actor_params, batch.next_obs)
         next_q = self.q_value(state.target_critic_params, batch.next_obs, next_action)
         return batch.reward + self.cfg.discount * (1.0 - batch.done) * next_q  # (N,)
 
@@ -147,7 +204,7 @@ class DDPG(ActionNoiseExploration):
         return loss, CriticStats(td_loss=td_loss, q_mean=jnp.mean(q), target_mean=jnp.mean(target))
 
     def actor_loss(self, actor_params, critic_params, batch: Transition) -> Tuple[jax.Array, jax.Array]:
-        q = self.q_value(critic_params, batch.obs, self.policy(actor_params, batch.obs))  # (N,)
+        q = self.q_value(critic_params, batch.obs, self.act(actor_params, batch.obs))  # (N,)
         pg_loss = -jnp.mean(q)
         loss = pg_loss + 0.5 * self.cfg.actor_l2 * l2_penalty(actor_params)
         return loss, pg_loss
@@ -185,6 +242,7 @@ class DDPG(ActionNoiseExploration):
 
     def update(self, state: AgentState, batch: Transition, key: jax.Array) -> Tuple[AgentState, Metrics]:
         """Table 1 lines 10-12 on one minibatch."""
+        state, batch = self.prepare(state, batch)
         state, critic_metrics = self.critic_update(state, batch, key)
         state, actor_metrics = self.actor_update(state, batch)
         return state, {**critic_metrics, **actor_metrics}

@@ -106,6 +106,10 @@ class AgentConfig:
     the policy over about 1 / rho actor updates."""
     act_with_average: bool = False
     """Explore with the averaged actor too (needs policy_average > 0), instead of the online one."""
+    normalize_observations: bool = False
+    """Normalize the observations the actor and critic see by the running mean and std of those
+    trained on (every minibatch adds to them; clipped to +-10 std), as FastTD3 and brax do; the
+    statistics are part of the policy (checkpoints, evaluation)."""
 
     def validate(self) -> None:
         check(self.algo in LEARNERS, f"agent.algo: unknown algorithm {self.algo!r}; choose one of {', '.join(LEARNERS)}")

@@ -87,7 +87,7 @@ class TD3(DDPG):
         return jax.vmap(self.q_value, in_axes=(0, None, None))(critic_params, obs, action)
 
     def critic_value(self, state: AgentState, obs: jax.Array, action: jax.Array) -> jax.Array:
-        return self.q_value(first_critic(state.critic_params), obs, action)
+        return self.q_value(first_critic(state.critic_params), self.observe(state, obs), action)
 
     def actor_critic_params(self, state: AgentState):
         return first_critic(state.critic_params)
@@ -95,7 +95,7 @@ class TD3(DDPG):
     def smoothed_target_action(self, target_actor_params, next_obs: jax.Array, key: jax.Array) -> jax.Array:
         """clip(mu'(s') + clip(N(0, sigma_t), -c, c), -1, 1)."""
         cfg = self.td3
-        action = self.policy(target_actor_params, next_obs)
+        action = self.act(target_actor_params, next_obs)
         noise = jnp.clip(cfg.target_noise * jax.random.normal(key, action.shape, action.dtype),
                          -cfg.target_noise_clip, cfg.target_noise_clip)
         return jnp.clip(action + noise, -1.0, 1.0)
@@ -124,6 +124,7 @@ class TD3(DDPG):
     def update(self, state: AgentState, batch: Transition, key: jax.Array) -> Tuple[AgentState, Metrics]:
         """One critic step; the actor and target step after every policy_delay-th one
         ("losses/actor" is NaN on the updates that leave the actor alone)."""
+        state, batch = self.prepare(state, batch)
         state, critic_metrics = self.critic_update(state, batch, key)
 
         def skip_actor(state, batch):
@@ -142,11 +143,12 @@ class TD3(DDPG):
             raise ValueError(f"TD3.learn needs a multiple of policy_delay ({delay}) updates, got {keys.shape[0]}")
 
         def critic_only(state, key):
-            return self.critic_update(state, sample(key), update_key(key))
+            state, batch = self.prepare(state, sample(key))
+            return self.critic_update(state, batch, update_key(key))
 
         def group(state, group_keys):  # (delay, 2)
             state, first = jax.lax.scan(critic_only, state, group_keys[:-1])
-            batch = sample(group_keys[-1])
+            state, batch = self.prepare(state, sample(group_keys[-1]))
             state, last = self.critic_update(state, batch, update_key(group_keys[-1]))
             state, actor_metrics = self.actor_update(state, batch)
             critic_metrics = jax.tree.map(lambda a, b: jnp.concatenate([a, b[None]]), first, last)

@@ -60,16 +60,22 @@ def categorical_projection(probs: jax.Array, reward: jax.Array, discount: jax.Ar
 
     probs (N, A), reward and discount (N,), support (A,) evenly spaced. Each shifted atom, clipped
     to [v_min, v_max] and at fractional position b = (Tz - v_min) / dz, gives its mass to the atoms
-    floor(b) and ceil(b) in proportion 1 - |b - j| (all of it to j when b is an integer): the
-    triangle-kernel form of C51's l/u projection, written as one (N, A, A) product.
+    floor(b) and floor(b) + 1 in proportion 1 - |b - j| (all of it to floor(b) when b is an
+    integer): C51's l/u projection, as two scatter-adds (an (N, A, A) product of the same weights
+    measured 8x slower here at N 256, A 101).
     """
-    num_atoms = support.shape[0]
+    n, num_atoms = probs.shape
     v_min, v_max = support[0], support[-1]
     delta = (v_max - v_min) / (num_atoms - 1)
     shifted = jnp.clip(reward[:, None] + discount[:, None] * support[None, :], v_min, v_max)  # (N, A)
     position = (shifted - v_min) / delta  # (N, A) in [0, A - 1]
-    weight = jnp.clip(1.0 - jnp.abs(position[:, :, None] - jnp.arange(num_atoms)), 0.0, 1.0)  # (N, A_from, A_to)
-    return jnp.einsum("na,nab->nb", probs, weight)
+    lower = jnp.clip(jnp.floor(position), 0, num_atoms - 1)
+    upper_share = position - lower  # (N, A): what goes to the atom above
+    lower = lower.astype(jnp.int32)
+    upper = jnp.minimum(lower + 1, num_atoms - 1)
+    rows = jnp.broadcast_to(jnp.arange(n)[:, None], (n, num_atoms))
+    projected = jnp.zeros_like(probs).at[rows, lower].add(probs * (1.0 - upper_share))
+    return projected.at[rows, upper].add(probs * upper_share)
 
 
 class TD3C51(TD3):

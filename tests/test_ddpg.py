@@ -118,3 +118,23 @@ def test_policy_average_is_the_policy_and_follows_the_actor():
     # off (the default): no average in the state, the online actor is the policy
     plain = DDPG(Config(agent=CFG), OBS, ACT).init(jax.random.PRNGKey(20))
     assert plain.average_actor_params is None
+
+
+def test_observation_normalization_keeps_running_statistics_and_is_part_of_the_policy():
+    from bipedjax.ddpg import ObsStats
+
+    stats = ObsStats.initial(OBS)
+    a, b = _batch(jax.random.PRNGKey(30)), _batch(jax.random.PRNGKey(31))
+    both = np.concatenate([np.asarray(a.obs), np.asarray(b.obs)])
+    stats = stats.add(a.obs).add(b.obs)
+    np.testing.assert_allclose(np.asarray(stats.mean), both.mean(0), rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(stats.var), both.var(0), rtol=1e-3, atol=1e-5)
+
+    learner = DDPG(Config(agent=dataclasses.replace(CFG, normalize_observations=True)), OBS, ACT)
+    state = learner.init(jax.random.PRNGKey(32))
+    new, metrics = jax.jit(learner.update)(state, a, KEY)
+    assert float(new.obs_stats.count) == pytest.approx(N, rel=1e-3) and np.isfinite(float(metrics["losses/critic"]))
+    obs = 5.0 * np.asarray(b.obs)
+    expected = learner.act(new.actor_params, np.clip((obs - new.obs_stats.mean) / np.sqrt(new.obs_stats.var + 1e-6),
+                                                     -10, 10))
+    np.testing.assert_allclose(learner.policy(learner.policy_params(new), obs), expected, rtol=1e-5, atol=1e-6)
