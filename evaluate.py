@@ -85,4 +85,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    code = main()
+    from bipedjax.checkpoint import exit_process  # imported by main already
+
+    exit_process(code)

@@ -152,4 +152,7 @@ def main(argv: Optional[List[str]] = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    code = main()
+    from bipedjax.checkpoint import exit_process  # imported by main already
+
+    exit_process(code)

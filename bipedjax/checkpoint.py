@@ -41,10 +41,11 @@ from __future__ import annotations
 import dataclasses
 import gc
 import logging
+import os
 import sys
 import traceback
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional, Tuple, Union
+from typing import Any, Callable, Dict, List, NoReturn, Optional, Tuple, Union
 
 import jax
 import jax.numpy as jnp
@@ -169,11 +170,14 @@ def _reader(run_dir: Path) -> ocp.CheckpointManager:
 
 
 def _restore(run_dir: Path, step: int, **items) -> Any:
+    global _RESTORE_FAILED
+    _drop_orbax_leftovers()  # before: TensorStore's threads may print while the restore still fails
     try:
         with _reader(run_dir) as mgr:
             return mgr.restore(step, args=ocp.args.Composite(**items))
     except Exception as err:  # orbax/tensorstore raise many kinds; report them as one
-        _drop_orbax_leftovers()
+        _RESTORE_FAILED = True
+        gc.collect()  # the leftover read coroutines that are garbage already are finalized now
         detail = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         detail = detail.split(" See full TensorStore details")[0]
         raise CheckpointError(f"checkpoint {Path(run_dir) / str(step)} is corrupt or unreadable: "
@@ -197,31 +201,47 @@ def _closed_loop_callback(exc_type, exc, tb) -> bool:
             and all(name.endswith(("asyncio/base_events.py", "asyncio\\base_events.py")) for name in frames))
 
 
+_RESTORE_FAILED = False
+"""Whether a restore failed in this process (`exit_process`)."""
+
+
 def _drop_orbax_leftovers() -> None:
-    """Keep a failed restore to its one CheckpointError.
+    """Keep a failed restore to its one CheckpointError (installed before the first restore).
 
     When one array of a checkpoint cannot be read, orbax stops its restore and closes its event
     loop, but its reads of the other arrays go on: TensorStore's threads then hand their results
-    to the closed loop ("RuntimeError: Event loop is closed", printed through sys.excepthook), and
-    the read coroutines raise again when Python finalizes them ("Exception ignored in: <coroutine
-    ... _read_array_index_and_device_put>" with TensorStore's whole spec): about 100 lines at
-    exit for a checkpoint with one truncated file, some of the time. From the first failed
-    restore on, exactly these are dropped (every other exception still reaches the previous
-    hooks), and the leftovers that are already garbage are finalized now."""
-    if not getattr(sys.unraisablehook, "drops_orbax_leftovers", False):
-        previous_unraisable, previous_except = sys.unraisablehook, sys.excepthook
+    to the closed loop ("RuntimeError: Event loop is closed", printed through sys.excepthook or,
+    from TensorStore's own threads, sys.unraisablehook with no object), and the read coroutines
+    raise again when Python finalizes them ("Exception ignored in: <coroutine ...
+    _read_array_index_and_device_put>" with TensorStore's whole spec): about 100 lines, before and
+    after the one-line error, for a checkpoint with one truncated file, some of the time. Exactly
+    these are dropped; every other exception still reaches the previous hooks."""
+    if getattr(sys.unraisablehook, "drops_orbax_leftovers", False):
+        return
+    previous_unraisable, previous_except = sys.unraisablehook, sys.excepthook
 
-        def unraisable_hook(unraisable):
-            if not _from_orbax(unraisable):
-                previous_unraisable(unraisable)
+    def unraisable_hook(unraisable):
+        closed_loop = _closed_loop_callback(unraisable.exc_type, unraisable.exc_value, unraisable.exc_traceback)
+        if not (closed_loop or _from_orbax(unraisable)):
+            previous_unraisable(unraisable)
 
-        def except_hook(exc_type, exc, tb):
-            if not _closed_loop_callback(exc_type, exc, tb):
-                previous_except(exc_type, exc, tb)
+    def except_hook(exc_type, exc, tb):
+        if not _closed_loop_callback(exc_type, exc, tb):
+            previous_except(exc_type, exc, tb)
 
-        unraisable_hook.drops_orbax_leftovers = True
-        sys.unraisablehook, sys.excepthook = unraisable_hook, except_hook
-    gc.collect()
+    unraisable_hook.drops_orbax_leftovers = True
+    sys.unraisablehook, sys.excepthook = unraisable_hook, except_hook
+
+
+def exit_process(code: int) -> NoReturn:
+    """End a command line with `code`. After a failed restore, without finalizing the interpreter:
+    TensorStore's threads may still be finishing orbax's reads, and at finalization the hooks above
+    are gone, so their leftovers would print after the one-line error."""
+    if _RESTORE_FAILED:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
 
 
 def load_config(run_dir: Path, step: Optional[int] = None) -> Config:
@@ -289,19 +309,6 @@ def _abstract(tree):
     return jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=sharding), tree)
 
 
-def _refill_empty(template, restored):
-    """Put the zero-size leaves that `save` left out back, from the template's shapes."""
-    def is_none(x):
-        return x is None
-
-    leaves, treedef = jax.tree.flatten(template, is_leaf=is_none)
-    got = jax.tree.flatten(restored, is_leaf=is_none)[0]
-    if len(got) != len(leaves):
-        raise CheckpointError("the checkpointed state does not fit this version's training state")
-    return jax.tree.unflatten(treedef, [
-        None if t is None else jnp.zeros(t.shape, t.dtype) if g is None else g for t, g in zip(leaves, got)])
-
-
 def restore_run(config: Config, resume_dir: Path, state_template, empty_replay: Callable[[], Any]
                 ) -> Tuple[List[Any], int, List[Dict[str, Any]]]:
     """Each seed's TrainState, their step and host log states, from resume_dir.
@@ -313,13 +320,19 @@ def restore_run(config: Config, resume_dir: Path, state_template, empty_replay: 
     no_replay = state_template.replace(replay=None)
     states, hosts = [], []
     for d, step in found:
-        items = {"state": ocp.args.StandardRestore(_abstract(_drop_empty(no_replay))),
-                 "host": ocp.args.JsonRestore()}
+        # read without a target and fitted onto this version's structure: a checkpoint from before
+        # a field existed that is None when off (agent.policy_average's averaged actor,
+        # agent.normalize_observations' statistics) has no such key, which a target would refuse
+        items = {"state": ocp.args.StandardRestore(), "host": ocp.args.JsonRestore()}
         with_replay = (d / str(step) / "replay").is_dir()
         if with_replay:
             items["replay"] = ocp.args.StandardRestore(_abstract(state_template.replay))
         restored = _restore(d, step, **items)
-        state = _refill_empty(no_replay, restored.state)
+        try:
+            state = _as_structure(no_replay, restored.state)
+        except (KeyError, IndexError, TypeError, ValueError) as err:
+            raise CheckpointError(f"checkpoint {d / str(step)} does not fit this version's training state "
+                                  f"({type(err).__name__}: {err})") from err
         replay = restored.replay if with_replay else empty_replay()
         states.append(state.replace(replay=replay))
         hosts.append(dict(restored.host or {}))
@@ -392,7 +405,7 @@ def load_policy(ckpt_dir, step: Union[int, str, None] = None) -> Tuple[Policy, C
 def _as_structure(template, raw):
     """The arrays of an orbax restore without a target (`raw`: dicts for structs, named tuples and
     dicts, lists for tuples) in the pytree structure of `template` (ShapeDtypeStructs), each
-    checked for its shape."""
+    checked for its shape; the zero-size leaves `save` leaves out are zeros again."""
     def at(path):
         node = raw
         for key in path:
@@ -409,6 +422,9 @@ def _as_structure(template, raw):
     paths, treedef = jax.tree_util.tree_flatten_with_path(template)
     leaves = []
     for path, expected in paths:
+        if np.prod(expected.shape) == 0:  # not stored (`save`)
+            leaves.append(jnp.zeros(expected.shape, expected.dtype))
+            continue
         value = jnp.asarray(at(path))
         if value.shape != expected.shape:
             raise ValueError(f"{jax.tree_util.keystr(path)} has shape {value.shape}, the config's learner "

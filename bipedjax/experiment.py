@@ -180,11 +180,23 @@ def arm_config(exp: Experiment, arm: Arm) -> Config:
         raise ExperimentError(f"experiment {exp.name}, arm {arm.name}: {err}") from None
 
 
+KEY_ADDED_OFF = {"agent.policy_average": 0.0, "agent.act_with_average": False,
+                 "exploration.env_sigma_range": (), "agent.normalize_observations": False}
+"""Fields added after the store's first arms, with their off value: at it, a field stays out of
+the key, so an arm stored before the field existed keeps its key and its runs. A field added
+later with an off value that reproduces the old behaviour belongs here."""
+
+
 def arm_key(config: Config) -> str:
-    """The store key of an arm: a hash of its config but for `KEY_FREE`."""
-    data = to_dict(config)
+    """The store key of an arm: a hash of its config but for `KEY_FREE` and the `KEY_ADDED_OFF`
+    fields at their off value."""
+    data = json_safe(to_dict(config))
     for name in KEY_FREE:
         data["train"].pop(name, None)
+    for path, off in KEY_ADDED_OFF.items():
+        section, name = path.split(".")
+        if data[section].get(name) == json_safe(off):
+            del data[section][name]
     return hashlib.sha1(json.dumps(data, sort_keys=True).encode()).hexdigest()[:12]
 
 
@@ -403,7 +415,11 @@ def check_spec(exp: Experiment, folder: Path) -> Dict[str, Any]:
     path = folder / "spec.json"
     if path.is_file():
         saved = json.loads(path.read_text())
-        if saved != json_safe(spec):
+        try:  # a config saved before a field existed reads as that field's legacy value
+            saved["configs"] = {name: to_dict(from_dict(c)) for name, c in saved.get("configs", {}).items()}
+        except (ConfigError, TypeError):
+            pass  # unreadable as a config: it differs
+        if json_safe(saved) != json_safe(spec):
             what = "the experiment" if saved.get("experiment") != spec_dict(exp) else "an arm's resolved config (the defaults changed)"
             raise ExperimentError(f"experiment {exp.name}: {what} differs from the one in {path}; "
                                   "pass another --root or remove that folder to start over")

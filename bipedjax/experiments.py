@@ -96,22 +96,6 @@ EXPERIMENTS: Dict[str, Experiment] = {
                     "16.03, median 8.86, std 29.83, min -141.24, max 150.57, here with intervals over seeds.",
         arms=(Arm("paper", preset="paper", description="--preset paper (DDPG, r3, 400-300, the MathWorks reset)"),),
         seeds=(0, 1, 2), total_steps=BUDGET, protocol=_protocol()),
-    "levers": Experiment(
-        name="levers",
-        description="Walking levers (the walking issue), each over 2 seeds against the default recipe: the "
-                    "Polyak-averaged actor as the policy, and on top of it the distributional critic, larger "
-                    "minibatches with fewer updates, a lower actor learning rate, mixed per-env exploration and "
-                    "observation normalization.",
-        arms=(Arm("default", description="the default recipe"),
-              Arm("avg", {"agent.policy_average": 0.005}),
-              Arm("avg-c51", {"agent.policy_average": 0.005, "agent.algo": "td3c51"}),
-              Arm("avg-b512", {"agent.policy_average": 0.005, "agent.batch_size": 512, "train.updates_per_step": 2}),
-              Arm("avg-lr1e-4", {"agent.policy_average": 0.005, "agent.actor_lr": 1e-4}),
-              Arm("avg-mixed", {"agent.policy_average": 0.005, "exploration.env_sigma_range": (0.0, 0.3)}),
-              Arm("avg-norm", {"agent.policy_average": 0.005, "agent.normalize_observations": True})),
-        seeds=(0, 1), total_steps=BUDGET, protocol=Protocol(episodes=50, seed=0),
-        pairs=(("avg", "default"), ("avg-c51", "avg"), ("avg-b512", "avg"), ("avg-lr1e-4", "avg"),
-               ("avg-mixed", "avg"), ("avg-norm", "avg"))),
 }
 """The built-in experiments by name."""
 

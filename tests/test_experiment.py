@@ -131,5 +131,5 @@ def test_the_built_in_experiments_are_valid():
 
     for exp in EXPERIMENTS.values():
         exp.validate()
-        assert len(exp.seeds) >= {"recipe": 5, "levers": 2}.get(exp.name, 3)  # the seed counts
+        assert len(exp.seeds) >= (5 if exp.name == "recipe" else 3)  # the seed counts
         assert exp.protocol.episodes >= 50
