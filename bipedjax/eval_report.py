@@ -23,6 +23,8 @@ report.json (units: m, s, rad, N m, J; non-finite numbers are written as null):
   lateral_drift_mean (|y_end - y_start|), lateral_deviation_max_mean (max |y - y_start|),
   abs_roll_mean, abs_pitch_mean, abs_yaw_mean, torso_height_mean
   gait_counts {res1, res2, res3, res4, other}, gait_per_episode [class, ...], gait_classes
+  gait_kinematics {episodes, cadence (steps/s), step_length, foot_clearance, abs_pitch}: the
+                  means over the res4 episodes (None without one)
   (descriptions), gait_thresholds (bipedjax.gait.GaitConfig; the rule: bipedjax.gait)
   torque {joints {right_ankle ...: {rms, peak}}, legs {right, left: {rms, peak, torque_energy,
           torque_energy_per_second, mechanical_work, mechanical_power_mean}}, cost_of_transport
@@ -168,6 +170,7 @@ def build_report(r: Rollout, gaits: List[Dict[str, Any]], torque: Dict[str, Any]
         "abs_yaw_mean": float(s["abs_yaw_mean"].mean()),
         "torso_height_mean": float(s["height_mean"].mean()),
         "gait_counts": gait.gait_counts(labels),
+        "gait_kinematics": gait_kinematics(gaits, s["abs_pitch_mean"]),
         "gait_per_episode": labels,
         "gait_classes": gait.GAIT_DESCRIPTIONS,
         "gait_thresholds": dataclasses.asdict(gait_cfg),
@@ -177,6 +180,23 @@ def build_report(r: Rollout, gaits: List[Dict[str, Any]], torque: Dict[str, Any]
         "units": {"distance": "m", "speed": "m/s", "angles": "rad", "time": "s", "torque": "N m"},
         "config": to_dict(config),
     }
+
+
+def gait_kinematics(gaits: List[Dict[str, Any]], abs_pitch: np.ndarray) -> Dict[str, Any]:
+    """What the walk looks like: means over the res4 (walking) episodes of their cadence, step
+    length, foot clearance (`bipedjax.gait.gait_features`) and mean |torso pitch|; None without
+    a res4 episode."""
+    walking = [e for e, g in enumerate(gaits) if g["class"] == "res4"]
+
+    def mean(values):
+        values = [v for v in values if v is not None and math.isfinite(v)]
+        return float(np.mean(values)) if values else None
+
+    return {"episodes": len(walking),
+            "cadence": mean([gaits[e]["features"]["cadence"] for e in walking]),
+            "step_length": mean([gaits[e]["features"]["step_length"] for e in walking]),
+            "foot_clearance": mean([gaits[e]["features"]["foot_clearance"] for e in walking]),
+            "abs_pitch": mean([float(abs_pitch[e]) for e in walking])}
 
 
 def json_safe(x):
@@ -221,6 +241,7 @@ def print_table(rep: Dict[str, Any]) -> None:
         ("mean |roll| |pitch| |yaw|",
          f"{rep['abs_roll_mean']:.3f} {rep['abs_pitch_mean']:.3f} {rep['abs_yaw_mean']:.3f} rad"),
         ("gait classes", "  ".join(f"{k} {v}" for k, v in rep["gait_counts"].items())),
+        ("walking (res4) gait", _kinematics_line(rep["gait_kinematics"])),
         ("torque RMS", per_leg("rms", "N m")),
         ("torque peak", per_leg("peak", "N m")),
         ("int tau^2 dt per episode", per_leg("torque_energy", "N^2 m^2 s")),
@@ -230,6 +251,17 @@ def print_table(rep: Dict[str, Any]) -> None:
     width = max(len(k) for k, _ in rows)
     for k, v in rows:
         print(f"  {k:<{width}}  {v}")
+
+
+def _kinematics_line(k: Dict[str, Any]) -> str:
+    if not k["episodes"]:
+        return "n/a (no res4 episode)"
+    def fmt(value, spec):
+        return "n/a" if value is None else format(value, spec)
+
+    return (f"{k['episodes']} episodes: cadence {fmt(k['cadence'], '.2f')} steps/s, step length "
+            f"{fmt(k['step_length'], '.3f')} m, foot clearance {fmt(k['foot_clearance'], '.4f')} m, "
+            f"|pitch| {fmt(k['abs_pitch'], '.3f')} rad")
 
 
 def _which(which: str) -> str:

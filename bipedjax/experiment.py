@@ -23,8 +23,10 @@ evaluations of their checkpoints (`evals/`), each a report.json of evaluate.py.
 
 Resuming: the same command continues a killed experiment. A finished arm (every seed's latest
 checkpoint at the budget) is not trained again, and an unfinished one resumes from its latest
-checkpoints as `train.py --resume` does (with a refilled replay buffer: the runner does not save
-replay buffers, which would take 264 MB per seed and checkpoint); finished evaluations are read
+checkpoints as `train.py --resume` does. The runner's checkpoints hold the replay buffer
+(`train.save_replay`: 264 MB per seed and checkpoint at the default capacity), so the resumed run
+is the run that was killed; a resume that refills the buffer instead sets a walking policy back
+(one recipe seed went from 2 falls in 20 to 12 in the evaluation after it). Finished evaluations are read
 back when their checkpoint step still matches. `<root>/<name>/spec.json` holds the spec and every
 arm's resolved config: a run with another spec, or with defaults that changed under it, is
 refused in one line instead of mixing results.
@@ -48,7 +50,7 @@ import numpy as np
 
 from bipedjax.checkpoint import best_step, latest_step, run_dirs
 from bipedjax.config import HOST_FIELDS, Config, ConfigError
-from bipedjax.config_io import from_dict, replace_paths, to_dict
+from bipedjax.config_io import from_dict, replace_path, replace_paths, to_dict
 from bipedjax.eval_report import EvalError, EvalOptions, evaluate_run, json_safe, write_json
 from bipedjax.presets import preset
 from bipedjax.runlog import read_records
@@ -246,6 +248,8 @@ def train_arm(exp: Experiment, arm: Arm, store: Path, say: Callable[[str], None]
 
     config = arm_config(exp, arm)
     stored = StoredArm(store / arm_key(config), config)
+    # with the replay buffer in every checkpoint, a killed run resumes as the run it was (see above)
+    config = replace_path(config, "train.save_replay", True)
     stored.root.mkdir(parents=True, exist_ok=True)
     (stored.root / "config.json").write_text(json.dumps(to_dict(config), indent=2) + "\n")
     total = config.train.total_steps
@@ -291,6 +295,7 @@ def summary(report: Dict[str, Any]) -> Dict[str, Any]:
         "torque_rms": float(np.mean([legs[side]["rms"] for side in ("right", "left")])),
         "cost_of_transport": report["torque"]["cost_of_transport"],
         "nonfinite_episodes": report.get("nonfinite_episodes", 0),
+        **{f"walk_{k}": v for k, v in report.get("gait_kinematics", {}).items() if k != "episodes"},
     }
 
 

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Dict, List, Sequence
+from typing import Any, Dict, List, Optional, Sequence
 
 import numpy as np
 
@@ -127,6 +127,21 @@ def touchdowns(contact: np.ndarray, min_swing_steps: int) -> np.ndarray:
     return np.asarray(onsets, int)
 
 
+def swing_clearances(contact: np.ndarray, sole_height: np.ndarray, min_swing_steps: int) -> np.ndarray:
+    """The highest lift of one foot's lowest point in each swing that ends in a touchdown, m.
+
+    contact, sole_height: (T,) of one foot. A swing is the run of steps in the air before a
+    touchdown (`touchdowns`); flights that end the episode or are shorter are not swings."""
+    heights = np.asarray(sole_height, float)
+    lifts = []
+    for t in touchdowns(contact, min_swing_steps):
+        start = t
+        while start > 0 and not contact[start - 1]:
+            start -= 1
+        lifts.append(heights[start:t].max())
+    return np.asarray(lifts, float)
+
+
 def alternation_index(td_right: np.ndarray, td_left: np.ndarray) -> float:
     """Fraction of consecutive touchdowns (in time order) made by the other foot.
 
@@ -141,8 +156,12 @@ def alternation_index(td_right: np.ndarray, td_left: np.ndarray) -> float:
 
 
 def gait_features(contact: np.ndarray, foot_x: np.ndarray, torso_xy: np.ndarray, yaw: np.ndarray,
-                  dt: float, leg_length: float, fell: bool, cfg: GaitConfig) -> Dict[str, float]:
-    """The numbers the gait rule looks at, for one episode's steps (all arrays cut to its length).
+                  dt: float, leg_length: float, fell: bool, cfg: GaitConfig,
+                  sole_height: Optional[np.ndarray] = None) -> Dict[str, float]:
+    """The numbers the gait rule looks at, for one episode's steps (all arrays cut to its length),
+    and what the gait looks like: cadence (touchdowns of both feet per second), step length
+    (forward distance per touchdown, m) and, given the sole heights (T, 2), foot clearance (the
+    mean of each swing's highest lift, m; `swing_clearances`).
 
     contact (T, 2) bool per foot (right, left); foot_x (T, 2) fore-aft foot positions, m;
     torso_xy (T+1, 2) torso x, y including the reset; yaw (T,) rad; leg_length in m.
@@ -174,7 +193,17 @@ def gait_features(contact: np.ndarray, foot_x: np.ndarray, torso_xy: np.ndarray,
         "final_yaw": float(yaw[-1]) if steps else 0.0,
         "fell": bool(fell),
         "seconds": float(seconds),
+        "cadence": total / seconds,
+        "step_length": distance / total if total else float("nan"),
+        "foot_clearance": _mean_clearance(contact, sole_height, cfg.min_swing_steps),
     }
+
+
+def _mean_clearance(contact: np.ndarray, sole_height: Optional[np.ndarray], min_swing_steps: int) -> float:
+    if sole_height is None:
+        return float("nan")
+    lifts = np.concatenate([swing_clearances(contact[:, i], sole_height[:, i], min_swing_steps) for i in range(2)])
+    return float(lifts.mean()) if lifts.size else float("nan")
 
 
 def classify_gait(f: Dict[str, float], cfg: GaitConfig) -> tuple:
@@ -229,7 +258,7 @@ def classify_rollout(r: Rollout, cfg: GaitConfig) -> List[Dict[str, Any]]:
         n = int(length[e])
         yaw = euler_zyx(r.qpos[e, 1:n + 1, 3:7])[:, 0]
         f = gait_features(contacts[e, :n], r.foot_pos[e, :n, :, 0], r.qpos[e, :n + 1, :2], yaw, r.dt,
-                          float(r.leg_length[e]), bool(fell[e]), cfg)
+                          float(r.leg_length[e]), bool(fell[e]), cfg, sole_height=r.sole_height[e, :n])
         label, reason = classify_gait(f, cfg)
         out.append({"class": label, "reason": reason, "features": f})
     return out

@@ -104,3 +104,28 @@ def test_gait_config_is_validated():
         GaitConfig(hop_step_share=1.5).validate()
     with pytest.raises(ConfigError, match="gait.min_swing_steps"):
         GaitConfig(min_swing_steps=0).validate()
+
+
+def test_cadence_step_length_and_foot_clearance_of_a_known_walk():
+    # each foot: stance 12, swing 8 of every 20 steps (0.5 s); in each swing the sole rises to 2 cm
+    steps, period, stance = 400, 20, 12
+    t = np.arange(steps)
+    phases = np.stack([t % period, (t - 10) % period], -1)
+    contact = phases < stance
+    lift = 0.02 * np.sin(np.pi * np.clip(phases - stance + 1, 0, period - stance) / (period - stance + 1))
+    sole = np.where(contact, 0.0, lift)
+    torso = np.stack([0.1 * np.arange(steps + 1) * DT, np.zeros(steps + 1)], -1)
+    f = gait.gait_features(contact, np.zeros((steps, 2)), torso, np.zeros(steps), DT, LEG, False, CFG,
+                           sole_height=sole)
+    touchdowns = f["touchdowns_right"] + f["touchdowns_left"]
+    assert f["cadence"] == pytest.approx(touchdowns / (steps * DT))
+    assert f["cadence"] == pytest.approx(4.0, abs=0.15)  # two feet, one step each per 0.5 s
+    assert f["step_length"] == pytest.approx(0.1 * steps * DT / touchdowns)
+    assert f["foot_clearance"] == pytest.approx(sole.max(), rel=1e-6)
+    # a swing's clearance is its own highest lift: one 5 cm swing among 2 cm ones
+    assert not contact[52:55, 0].any()  # the right foot swings from step 52 (phase 12) to 59
+    sole[52:55, 0] = 0.05
+    lifts = gait.swing_clearances(contact[:, 0], sole[:, 0], CFG.min_swing_steps)
+    assert lifts.max() == pytest.approx(0.05) and np.sum(lifts > 0.03) == 1
+    assert math.isnan(gait.gait_features(contact, np.zeros((steps, 2)), torso, np.zeros(steps), DT, LEG,
+                                         False, CFG)["foot_clearance"])  # no sole heights given
