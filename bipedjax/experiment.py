@@ -268,14 +268,35 @@ def train_arm(exp: Experiment, arm: Arm, store: Path, say: Callable[[str], None]
                 f"{latest_step(dirs[0]):,}")
             config_k = replace_paths(config, {"train.seed": first, "train.num_seeds": count,
                                               "train.ckpt_dir": str(run_root), "train.resume": str(run_root)})
+        _record_revision(run_root, "resume")
         trainer.run(config_k)
     missing = [s for s in exp.seeds if s not in stored.seed_dirs]
     for first, count in _blocks(missing):
         say(f"[{exp.name}] arm {arm.name}: training seeds {first}..{first + count - 1} "
             f"({count} in one program, {total:,} agent steps each) into {stored.run_root(first, count)}")
+        _record_revision(stored.run_root(first, count), "start")
         trainer.run(replace_paths(config, {"train.seed": first, "train.num_seeds": count,
                                            "train.ckpt_dir": str(stored.run_root(first, count))}))
     return stored
+
+
+REVISIONS = "revisions.jsonl"
+"""In each stored run's root: one line per start or resume of its training, with the code's git
+revision (results.json's `git` is the revision that collected the results)."""
+
+
+def _record_revision(run_root: Path, what: str) -> None:
+    run_root.mkdir(parents=True, exist_ok=True)
+    with open(run_root / REVISIONS, "a") as f:
+        f.write(json.dumps({"event": what, "time": time.strftime("%Y-%m-%d %H:%M:%S"), **git_revision()}) + "\n")
+
+
+def training_revisions(run_dir: Path) -> List[Dict[str, Any]]:
+    """The starts and resumes of the run holding `run_dir` (a seed's directory), oldest first."""
+    path = Path(run_dir).parent / REVISIONS
+    if not path.is_file():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -460,7 +481,8 @@ def run(exp: Experiment, root: Path, say: Callable[[str], None] = print, train: 
         seeds = []
         for seed in exp.seeds:
             run_dir = stored.seed_dirs[seed]
-            seeds.append({"seed": seed, "run_dir": str(run_dir), **curves(run_dir),
+            seeds.append({"seed": seed, "run_dir": str(run_dir), "trained_by": training_revisions(run_dir),
+                          **curves(run_dir),
                           **evaluate_seed(stored, seed, exp.protocol, programs, say)})
         results_arms[arm.name] = {"description": arm.description, "preset": arm.preset, "overrides": arm.overrides,
                                   "store": str(stored.root), "config": to_dict(stored.config), "seeds": seeds}

@@ -131,13 +131,26 @@ def improvements(results: Dict[str, Any]) -> List[Dict[str, Any]]:
     return rows
 
 
+def _trained_by(results: Dict[str, Any]) -> str:
+    """The revisions that trained the arms' runs (starts and resumes), or that they are not recorded."""
+    seen = []
+    for arm in results["arms"].values():
+        for seed in arm["seeds"]:
+            for rev in seed.get("trained_by", []):
+                name = rev["commit"][:12] + ("+" if rev["dirty"] else "")
+                if name not in seen:
+                    seen.append(name)
+    return ", ".join(f"git {name}" for name in seen) if seen else "revisions not recorded (runs from before 2026-12-16)"
+
+
 def markdown(results: Dict[str, Any], figures: Sequence[str] = ()) -> str:
     exp = results["experiment"]
     protocol = exp["protocol"]
     aggs = aggregates(results)
     lines = [f"# Experiment `{exp['name']}`", "", exp["description"], "",
              f"- Command: `{results['command']}`; collected {results['collected']}",
-             f"- Code: git {results['git']['commit'][:12]}" + (" (with uncommitted changes)" if results["git"]["dirty"] else ""),
+             f"- Code: git {results['git']['commit'][:12]}" + (" (with uncommitted changes)" if results["git"]["dirty"] else "")
+             + " (collected); trained by " + _trained_by(results),
              f"- Machine: {results['machine']['cpu']}, {results['machine']['cores']} cores, jax {results['machine']['jax']}",
              f"- Seeds {exp['seeds'][0]}–{exp['seeds'][-1]} ({len(exp['seeds'])} per arm, all of an arm in one "
              f"`--num-seeds` program), {exp['total_steps']:,} agent steps per seed",

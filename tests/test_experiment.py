@@ -81,6 +81,10 @@ def test_results_hold_every_seed_and_its_evaluations(tiny_run):
             assert s["evaluations"]["latest-mjx"]["step"] == 30
             assert s["perturbations"]["friction x0.5"]["episodes"] == 2
             assert [e["step"] for e in s["eval"]] == [10, 20, 30] and s["train"]
+            assert all(rev["commit"] == saved["git"]["commit"] for rev in s["trained_by"])
+    # the revisions that trained each run: arm b's killed start and its start again
+    assert [r["event"] for r in saved["arms"]["a"]["seeds"][0]["trained_by"]] == ["start"]
+    assert [r["event"] for r in saved["arms"]["b"]["seeds"][0]["trained_by"]] == ["start", "start"]
 
 
 @pytest.mark.e2e
@@ -90,6 +94,7 @@ def test_report_has_intervals_pairs_and_figures(tiny_run, tmp_path):
     text = (tmp_path / "report.md").read_text()
     assert "95% CI" in text and "IQM" in text and "| b | a |" in text and "friction x0.5" in text
     assert "### episodes without a fall (best checkpoint, MJX)" in text
+    assert f"(collected); trained by git {results['git']['commit'][:12]}" in text
     for name in ("curves_steps.png", "curves_wall.png", "training_reward.png", "final_metrics.png",
                  "perturbations.png"):
         assert (tmp_path / name).stat().st_size > 5_000, name
