@@ -193,9 +193,8 @@ def gait_kinematics(gaits: List[Dict[str, Any]], abs_pitch: np.ndarray) -> Dict[
         return float(np.mean(values)) if values else None
 
     return {"episodes": len(walking),
-            "cadence": mean([gaits[e]["features"]["cadence"] for e in walking]),
-            "step_length": mean([gaits[e]["features"]["step_length"] for e in walking]),
-            "foot_clearance": mean([gaits[e]["features"]["foot_clearance"] for e in walking]),
+            **{name: mean([gaits[e]["features"][name] for e in walking])
+               for name in ("cadence", "step_length", "foot_clearance")},
             "abs_pitch": mean([float(abs_pitch[e]) for e in walking])}
 
 

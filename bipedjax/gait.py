@@ -127,14 +127,15 @@ def touchdowns(contact: np.ndarray, min_swing_steps: int) -> np.ndarray:
     return np.asarray(onsets, int)
 
 
-def swing_clearances(contact: np.ndarray, sole_height: np.ndarray, min_swing_steps: int) -> np.ndarray:
+def swing_clearances(contact: np.ndarray, sole_height: np.ndarray, touchdown_steps: np.ndarray) -> np.ndarray:
     """The highest lift of one foot's lowest point in each swing that ends in a touchdown, m.
 
-    contact, sole_height: (T,) of one foot. A swing is the run of steps in the air before a
-    touchdown (`touchdowns`); flights that end the episode or are shorter are not swings."""
+    contact, sole_height: (T,) of one foot; touchdown_steps: its `touchdowns`. A swing is the run
+    of steps in the air before a touchdown; flights that end the episode or are shorter are not
+    swings."""
     heights = np.asarray(sole_height, float)
     lifts = []
-    for t in touchdowns(contact, min_swing_steps):
+    for t in touchdown_steps:
         start = t
         while start > 0 and not contact[start - 1]:
             start -= 1
@@ -195,14 +196,14 @@ def gait_features(contact: np.ndarray, foot_x: np.ndarray, torso_xy: np.ndarray,
         "seconds": float(seconds),
         "cadence": total / seconds,
         "step_length": distance / total if total else float("nan"),
-        "foot_clearance": _mean_clearance(contact, sole_height, cfg.min_swing_steps),
+        "foot_clearance": _mean_clearance(contact, sole_height, td),
     }
 
 
-def _mean_clearance(contact: np.ndarray, sole_height: Optional[np.ndarray], min_swing_steps: int) -> float:
+def _mean_clearance(contact: np.ndarray, sole_height: Optional[np.ndarray], td: Sequence[np.ndarray]) -> float:
     if sole_height is None:
         return float("nan")
-    lifts = np.concatenate([swing_clearances(contact[:, i], sole_height[:, i], min_swing_steps) for i in range(2)])
+    lifts = np.concatenate([swing_clearances(contact[:, i], sole_height[:, i], td[i]) for i in range(2)])
     return float(lifts.mean()) if lifts.size else float("nan")
 
 

@@ -125,7 +125,7 @@ def test_cadence_step_length_and_foot_clearance_of_a_known_walk():
     # a swing's clearance is its own highest lift: one 5 cm swing among 2 cm ones
     assert not contact[52:55, 0].any()  # the right foot swings from step 52 (phase 12) to 59
     sole[52:55, 0] = 0.05
-    lifts = gait.swing_clearances(contact[:, 0], sole[:, 0], CFG.min_swing_steps)
+    lifts = gait.swing_clearances(contact[:, 0], sole[:, 0], gait.touchdowns(contact[:, 0], CFG.min_swing_steps))
     assert lifts.max() == pytest.approx(0.05) and np.sum(lifts > 0.03) == 1
     assert math.isnan(gait.gait_features(contact, np.zeros((steps, 2)), torso, np.zeros(steps), DT, LEG,
                                          False, CFG)["foot_clearance"])  # no sole heights given
