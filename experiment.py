@@ -5,6 +5,7 @@
     python experiment.py c1-rewards --report-dir benchmarks/results/c1-rewards
     python experiment.py --spec my_experiment.json     # an experiment of your own (JSON, see below)
     python experiment.py recipe --no-train             # report what is trained already
+    python experiment.py recipe --devices 2            # each run's seeds on 2 devices (CPU: XLA host devices)
 
 An experiment is arms (config overrides on the defaults or on a preset) x seeds, a budget and an
 evaluation protocol (`bipedjax.experiment`); the built-in ones are `bipedjax.experiments`. The
@@ -36,7 +37,7 @@ from pathlib import Path
 from typing import List, Optional
 
 import bipedjax  # noqa: F401  (chooses mujoco's GL backend before anything imports mujoco)
-from bipedjax import experiment_report
+from bipedjax import devices, experiment_report
 from bipedjax.experiment import ExperimentError, experiment_from_dict, run
 from bipedjax.experiments import EXPERIMENTS
 
@@ -52,14 +53,22 @@ def parse_args(argv: Optional[List[str]]) -> argparse.Namespace:
                    help="also write report.md, results.json and the figures here (default: <root>/<name>)")
     p.add_argument("--no-train", action="store_true", help="only evaluate and report what is trained already")
     p.add_argument("--list", action="store_true", help="list the built-in experiments and exit")
+    p.add_argument("--devices", default="1",
+                   help="devices to lay each run's seeds over, N or auto (one per physical core on a CPU host: XLA "
+                        "host devices; every GPU), where the seeds divide; default 1")
     args = p.parse_args(argv)
     if not args.list and (args.name is None) == (args.spec is None):
         p.error("give one built-in experiment name or --spec FILE (see --list)")
+    if not (args.devices == "auto" or (args.devices.isdigit() and int(args.devices) >= 1)):
+        p.error(f"--devices must be a positive integer or auto, got {args.devices!r}")
     return args
 
 
 def main(argv: Optional[List[str]] = None) -> int:
     args = parse_args(argv)
+    count = devices.host_device_count(args.devices if args.devices == "auto" else int(args.devices))
+    if count > 1 and not devices.backend_started():  # before anything starts jax's backend
+        devices.set_host_devices(count)
     if args.list:
         for name, exp in EXPERIMENTS.items():
             arms = ", ".join(a.name for a in exp.arms)
@@ -77,7 +86,11 @@ def main(argv: Optional[List[str]] = None) -> int:
         else:
             raise ExperimentError(f"unknown experiment {args.name!r}; choose one of {', '.join(EXPERIMENTS)}")
         say = lambda msg: print(msg, flush=True)  # noqa: E731
-        results = run(exp, args.root, say, train=not args.no_train)
+        if count > 1:
+            import jax
+
+            count = min(count, jax.device_count())  # a GPU host: its GPUs
+        results = run(exp, args.root, say, train=not args.no_train, devices=count)
         folder = args.root / exp.name
         written = experiment_report.write(results, folder)
         if args.report_dir is not None and args.report_dir.resolve() != folder.resolve():

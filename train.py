@@ -8,6 +8,9 @@
   python train.py --eval-interval 100000            # evaluate as it trains; best checkpoint in ckpt/best/
   python train.py --resume ckpt/ --total-steps 4000000   # continue a run (its saved config)
   python train.py --preset paper                    # the paper's settings (bipedjax.config.PAPER)
+  python train.py --num-seeds 2 --devices 2         # 2 seeds on 2 devices (CPU: 2 XLA host devices)
+  python train.py --devices auto --parallel data    # envs, replay and minibatches split over the devices
+  python train.py --resume ckpt/ --devices 1        # resume on another device count
 
 Training and learner options are flat (--num-envs, --total-steps, --seed, --num-seeds,
 --ckpt-dir, --resume, --save-replay, --algo, --noise, --sigma, --actor-lr, --batch-size, ...);
@@ -17,6 +20,14 @@ names of the flat options work too (--train.num-envs = --num-envs). --preset pap
 paper's settings (DDPG of its Table 1, r3, the MathWorks example's options and reset) instead of
 the defaults (`bipedjax.presets`); other flags still apply on top. --algo ddpg|td3|td3c51 picks
 the learner; each learner's own options (--policy-delay, --num-atoms, ...) are flat like the rest.
+--devices N|auto spreads the run over N devices (on a CPU host: N XLA host devices, set here before
+jax starts; auto: one per physical core, or every GPU) and --parallel data|seeds|pipeline|auto says
+how (bipedjax.devices); a resume takes them from this command line, not from the saved run.
+--distributed joins a run of several processes (hosts) through jax.distributed.initialize:
+--coordinator HOST:PORT, --num-processes N and --process-id I, or the variables
+JAX_COORDINATOR_ADDRESS, JAX_NUM_PROCESSES and JAX_PROCESS_ID, or a SLURM job's own (see the
+README); every process runs the same command, --devices counts all processes' devices (on CPU
+hosts each gets its share as XLA host devices), process 0 writes the logs and evaluations.
 --total-steps counts agent steps summed over all envs. With --resume DIR the saved run's config
 is the default for every option; only total_steps, the log, checkpoint and evaluation settings,
 max_to_keep, progress, tensorboard and save_replay may differ (a change of --algo or of any
@@ -30,7 +41,7 @@ from __future__ import annotations
 import contextlib
 import io
 import sys
-from typing import List, Optional
+from typing import List, NamedTuple, Optional
 
 ALIASES = {"--reward": "--reward.name"}
 """Flat names for nested options."""
@@ -106,8 +117,8 @@ def parse_config(argv: List[str]):
     import tyro
 
     from bipedjax.checkpoint import load_config
-    from bipedjax.config import Config
-    from bipedjax.config_io import replace_path
+    from bipedjax.config import LAYOUT_FIELDS, Config, TrainConfig
+    from bipedjax.config_io import replace_paths
     from bipedjax.presets import PRESETS, preset
 
     argv = _expand_aliases(argv)
@@ -120,7 +131,10 @@ def parse_config(argv: List[str]):
     if resume is not None:
         if preset_name is not None:
             raise UsageError("--preset cannot be combined with --resume: a resumed run keeps its saved config")
-        default = replace_path(replace_path(load_config(resume), "train.resume", resume), "train.ckpt_dir", resume)
+        # The saved config is the default for everything but how this process runs: --devices and
+        # --parallel are this command line's (a resume may run on another device count).
+        layout = {f"train.{name}": getattr(TrainConfig(), name) for name in LAYOUT_FIELDS}
+        default = replace_paths(load_config(resume), {"train.resume": resume, "train.ckpt_dir": resume, **layout})
     captured = io.StringIO()
     try:
         with contextlib.redirect_stderr(captured):
@@ -134,13 +148,79 @@ def parse_config(argv: List[str]):
     return config.validate()
 
 
+PROCESS_FLAGS = ("--coordinator", "--num-processes", "--process-id")
+"""train.py's own flags of a distributed run (with the bare --distributed), not config fields:
+they say how this process joins the others, not what the run learns."""
+
+
+class Processes(NamedTuple):
+    coordinator: Optional[str]
+    num_processes: Optional[int]
+    process_id: Optional[int]
+
+
+def process_flags(argv: List[str]):
+    """(argv without the distributed flags, Processes or None when --distributed is absent)."""
+    values = {flag: _flag_value(argv, flag) for flag in PROCESS_FLAGS}
+    rest = [a for a in argv if a != "--distributed"]
+    for flag in PROCESS_FLAGS:
+        rest = _without_flag(rest, flag)
+    if "--distributed" not in argv:
+        given = [f for f in PROCESS_FLAGS if values[f] is not None]
+        if given:
+            raise UsageError(f"{given[0]} is a flag of a distributed run: add --distributed")
+        return rest, None
+    numbers = {}
+    for flag in ("--num-processes", "--process-id"):
+        value = values[flag]
+        if value is not None and not (value.isdigit() and (int(value) >= 1 or flag == "--process-id")):
+            raise UsageError(f"{flag} must be a {'positive' if flag == '--num-processes' else 'non-negative'} "
+                             f"integer, got {value!r}")
+        numbers[flag] = None if value is None else int(value)
+    return rest, Processes(values["--coordinator"], numbers["--num-processes"], numbers["--process-id"])
+
+
+def host_devices(argv: List[str], processes: Optional[Processes] = None) -> None:
+    """Give this process the XLA host (CPU) devices `--devices` asks for, before anything starts
+    jax's backend (`bipedjax.devices.set_host_devices`; auto: one per physical core; in a
+    distributed run N counts every process's devices, so each gets N / processes). A value that
+    is not a count is left to the parser's one-line error."""
+    from bipedjax import devices
+
+    value = _flag_value(_expand_aliases(argv), "--devices")
+    if value is None or not (value == "auto" or (value.isdigit() and int(value) >= 1)):
+        return
+    count = devices.host_device_count("auto" if value == "auto" else int(value))
+    if processes is not None and value != "auto":
+        total = devices.process_count_hint(processes.num_processes)
+        if total is None:
+            raise UsageError("--devices N in a distributed run needs the process count: --num-processes, "
+                             "JAX_NUM_PROCESSES or SLURM_NTASKS (or --devices auto)")
+        if count % total:
+            raise UsageError(f"--devices {count} must be a multiple of the {total} processes of the distributed run")
+        count //= total
+    if not devices.backend_started():  # else (train.main called in-process) the layout check reports a mismatch
+        devices.set_host_devices(count)
+
+
 def main(argv: Optional[List[str]] = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     import bipedjax  # noqa: F401  (quiets mujoco.mjx's import-time notice)
+
     from bipedjax.checkpoint import CheckpointError
     from bipedjax.config import ConfigError
 
     try:
+        argv, processes = process_flags(argv)
+        host_devices(argv, processes)
+        if processes is not None:
+            from bipedjax import devices
+
+            try:
+                devices.distributed_init(*processes)
+            except Exception as err:  # jax raises several kinds (no coordinator, a timeout, a bad address)
+                raise UsageError(f"--distributed: could not join the run ({type(err).__name__}: "
+                                 f"{str(err).strip().splitlines()[0][:300] if str(err).strip() else ''})") from err
         config = parse_config(argv)
         from bipedjax.trainer import run
 

@@ -200,6 +200,18 @@ def write_json(path: str | os.PathLike, payload: Mapping) -> None:
     path.write_text(json.dumps(payload, indent=2, sort_keys=False) + "\n")
 
 
+def write_outputs(tag: str, result: Mapping, text: str, json_path: Optional[str], md_path: Optional[str]) -> None:
+    """Print a benchmark's Markdown and write it and its JSON where asked (`--json`, `--md`)."""
+    print(text)
+    if json_path:
+        write_json(json_path, result)
+        log(f"[{tag}] wrote {json_path}")
+    if md_path:
+        with open(md_path, "w") as f:
+            f.write(text + "\n")
+        log(f"[{tag}] wrote {md_path}")
+
+
 def random_transitions(rows: int, seed: int = 0):
     """`rows` random transitions of the biped's shapes (a stand-in replay for timing updates)."""
     import jax

@@ -359,14 +359,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         p.error("--env-sizes must be multiples of every device count")
     result = run(args)
     text = markdown(result)
-    print(text)
-    if args.json:
-        common.write_json(args.json, result)
-        common.log(f"[sharding] wrote {args.json}")
-    if args.md:
-        with open(args.md, "w") as f:
-            f.write(text + "\n")
-        common.log(f"[sharding] wrote {args.md}")
+    common.write_outputs("sharding", result, text, args.json, args.md)
     return 0
 
 

@@ -10,6 +10,9 @@ directory is `<ckpt_dir>/seed_<k>/`, each laid out as below and each loadable on
                        noise state, episode accumulators, iteration counter, RNG key
       config/          orbax JsonSave of `bipedjax.config.to_dict(config)`: the whole run's config
       host/            orbax JsonSave of the host-side log state (episode count, last 250 rewards)
+      layout/          orbax JsonSave of the saving run's device layout: devices, train.parallel and
+                       replay_shards, the rings each replay buffer was split into (one per device
+                       when data-parallel; a checkpoint without it ran on one device)
       replay/          only with --save-replay: StandardSave of the replay buffer (data + ring
                        position and size); bytes per transition x capacity
     best/<step>/       the checkpoint of the best in-training evaluation so far (train.eval_interval;
@@ -34,6 +37,10 @@ batch (N, 29), returning actions in [-1, 1]; `config` is the
 or None: the best checkpoint when the run has one, else the latest; `policy.which` says which.
 A resume always continues from the latest. Resume without a saved replay buffer starts from an empty buffer,
 which the trainer refills with `train.warmup_steps` of random actions before learning resumes.
+Every array is saved as one global array, whatever the devices it was split over, so a resume
+may run on another device count: `restore_run` restores onto the new run's shardings (the
+abstract arrays of `bipedjax.program.seed_template`); the replay buffer's rings are then re-laid
+or refilled by the trainer's rule (`bipedjax.trainer`).
 """
 
 from __future__ import annotations
@@ -45,7 +52,7 @@ import os
 import sys
 import traceback
 from pathlib import Path
-from typing import Any, Callable, Dict, List, NoReturn, Optional, Tuple, Union
+from typing import Any, Callable, Dict, List, NamedTuple, NoReturn, Optional, Tuple, Union
 
 import jax
 import jax.numpy as jnp
@@ -63,6 +70,9 @@ logging.getLogger("absl").setLevel(logging.ERROR)  # orbax's absl warnings about
 
 BEST = "best"
 """The sub-directory of a run that holds its best checkpoint."""
+LAYOUT = "layout"
+"""The checkpoint item that says how the saving run laid its state on devices: {"devices": D,
+"parallel": mode, "replay_shards": rings per seed's replay buffer}."""
 
 
 class CheckpointError(ValueError):
@@ -108,13 +118,18 @@ def _drop_empty(tree):
     return jax.tree.map(lambda x: None if np.size(x) == 0 else x, tree)
 
 
-def save(mgr: ocp.CheckpointManager, step: int, ts, config: Config, host: Dict[str, Any], save_replay: bool) -> None:
-    """Write one seed's TrainState `ts` (no seed axis) as checkpoint `step`."""
+def save(mgr: ocp.CheckpointManager, step: int, ts, config: Config, host: Dict[str, Any], save_replay: bool,
+         layout: Optional[Dict[str, Any]] = None) -> None:
+    """Write one seed's TrainState `ts` (no seed axis) as checkpoint `step`, with the run's device
+    `layout` (`LAYOUT`). Every process of a distributed run calls it (orbax's multi-host save:
+    each writes its own shards)."""
     items = {
         "state": ocp.args.StandardSave(_drop_empty(ts.replace(replay=None))),
         "config": ocp.args.JsonSave(to_dict(config)),
         "host": ocp.args.JsonSave(host),
     }
+    if layout is not None:
+        items[LAYOUT] = ocp.args.JsonSave(layout)
     if save_replay:
         items["replay"] = ocp.args.StandardSave(ts.replay)
     mgr.save(step, args=ocp.args.Composite(**items), force=True)
@@ -300,31 +315,77 @@ def check_resume(config: Config, resume_dir: Path) -> List[Tuple[Path, int]]:
     return found
 
 
-def has_replay(resume_dir: Path, config: Config) -> bool:
-    return all((d / str(step) / "replay").is_dir() for d, step in check_resume(config, resume_dir))
-
-
 def _abstract(tree):
-    sharding = jax.sharding.SingleDeviceSharding(jax.devices()[0])
-    return jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=sharding), tree)
+    """ShapeDtypeStructs to restore onto: each keeps its own sharding (the run's layout,
+    `bipedjax.program.seed_template`), else device 0."""
+    default = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
+    return jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=getattr(x, "sharding", None) or default),
+                        tree)
 
 
-def restore_run(config: Config, resume_dir: Path, state_template, empty_replay: Callable[[], Any]
-                ) -> Tuple[List[Any], int, List[Dict[str, Any]]]:
+def _saved_abstract(run_dir: Path, step: int, item: str):
+    """ShapeDtypeStructs of a checkpoint's item as it was saved, each on this process's first
+    device (what a restore without the saving run's devices can read)."""
+    device = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
+    try:
+        with ocp.StandardCheckpointer() as reader:
+            saved = reader.metadata((Path(run_dir) / str(step) / item).absolute()).item_metadata
+    except Exception as err:  # orbax raises many kinds for a missing or broken metadata file
+        raise CheckpointError(f"checkpoint {Path(run_dir) / str(step)} is corrupt or unreadable: its {item} "
+                              f"metadata ({type(err).__name__}: {str(err).strip()[:200]})") from err
+    if saved is None:
+        raise CheckpointError(f"checkpoint {Path(run_dir) / str(step)} is corrupt or unreadable: no {item} metadata")
+    return jax.tree.map(lambda m: jax.ShapeDtypeStruct(m.shape, m.dtype, sharding=device), saved)
+
+
+def _lay_out(x, template):
+    """A restored array laid out as its template's sharding says (a global array, built from the
+    whole array every process holds), or as it is where the template has none."""
+    sharding = getattr(template, "sharding", None)
+    if sharding is None or not isinstance(x, jax.Array):
+        return x
+    host = np.asarray(x)
+    return jax.make_array_from_callback(host.shape, sharding, lambda index: host[index])
+
+def saved_layout(run_dir: Path, step: int) -> Dict[str, Any]:
+    """How the run that wrote checkpoint `step` laid its state on devices (`LAYOUT`); a
+    checkpoint from before layouts were saved ran on one device."""
+    if not (Path(run_dir) / str(step) / LAYOUT).is_dir():
+        return {"devices": 1, "parallel": "data", "replay_shards": 1}
+    return dict(_restore(run_dir, step, **{LAYOUT: ocp.args.JsonRestore()})[LAYOUT])
+
+
+class Restored(NamedTuple):
+    """What `restore_run` read."""
+
+    states: List[Any]  # each seed's TrainState; replay None where none is restored
+    step: int
+    hosts: List[Dict[str, Any]]  # each seed's host log state
+    replay_saved: bool  # every seed's checkpoint holds its replay buffer
+    layout: Dict[str, Any]  # the saving run's layout (`saved_layout`)
+
+
+def restore_run(config: Config, resume_dir: Path, state_template,
+                load_replay: Callable[[Dict[str, Any]], bool] = lambda layout: True) -> Restored:
     """Each seed's TrainState, their step and host log states, from resume_dir.
 
-    `state_template` is one seed's TrainState as ShapeDtypeStructs; `empty_replay()` gives the
-    buffer a checkpoint saved without its replay resumes with.
+    `state_template` is one seed's TrainState as ShapeDtypeStructs, with the shardings to
+    restore onto (another device count than the saving run's is fine: every array is global);
+    the replay buffer is restored where it was saved and `load_replay(saved layout)` wants it.
     """
     found = check_resume(config, resume_dir)
     no_replay = state_template.replace(replay=None)
+    layout = saved_layout(*found[0])
+    replay_saved = all((d / str(step) / "replay").is_dir() for d, step in found)
+    with_replay = replay_saved and load_replay(layout)
     states, hosts = [], []
     for d, step in found:
-        # read without a target and fitted onto this version's structure: a checkpoint from before
-        # a field existed that is None when off (agent.policy_average's averaged actor,
-        # agent.normalize_observations' statistics) has no such key, which a target would refuse
-        items = {"state": ocp.args.StandardRestore(), "host": ocp.args.JsonRestore()}
-        with_replay = (d / str(step) / "replay").is_dir()
+        # The state is read onto this process's first device in the structure it was saved in, then
+        # fitted onto this version's structure and laid out as the template: a checkpoint from
+        # before a field existed that is None when off (agent.policy_average's averaged actor,
+        # agent.normalize_observations' statistics) has no such key, which a target would refuse,
+        # and orbax refuses to read another device count's arrays without a target.
+        items = {"state": ocp.args.StandardRestore(_saved_abstract(d, step, "state")), "host": ocp.args.JsonRestore()}
         if with_replay:
             items["replay"] = ocp.args.StandardRestore(_abstract(state_template.replay))
         restored = _restore(d, step, **items)
@@ -333,10 +394,10 @@ def restore_run(config: Config, resume_dir: Path, state_template, empty_replay: 
         except (KeyError, IndexError, TypeError, ValueError) as err:
             raise CheckpointError(f"checkpoint {d / str(step)} does not fit this version's training state "
                                   f"({type(err).__name__}: {err})") from err
-        replay = restored.replay if with_replay else empty_replay()
-        states.append(state.replace(replay=replay))
+        state = jax.tree.map(_lay_out, state, no_replay)
+        states.append(state.replace(replay=restored.replay if with_replay else None))
         hosts.append(dict(restored.host or {}))
-    return states, found[0][1], hosts
+    return Restored(states=states, step=found[0][1], hosts=hosts, replay_saved=replay_saved, layout=layout)
 
 
 # the policy -------------------------------------------------------------------------------

@@ -13,16 +13,17 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Dict, Literal, Optional, Tuple, get_args
+from typing import Annotated, Dict, Literal, Optional, Tuple, Union, get_args
 
 import tyro
 
+from bipedjax import devices
 from bipedjax.checks import ConfigError, check, finite, int_at_least, nonnegative, positive, probability
 from bipedjax.learners import AgentConfig, AlgoSettings, check_config as check_learner_config
 from bipedjax.rewards import REWARD_TABLES, TERM_NAMES
 
 __all__ = ["ConfigError", "AgentConfig", "AlgoSettings", "Config", "EnvConfig", "RewardConfig", "RandomizeConfig",
-           "ExplorationConfig", "TrainConfig", "NOISE_KINDS", "HOST_FIELDS"]
+           "ExplorationConfig", "TrainConfig", "NOISE_KINDS", "HOST_FIELDS", "LAYOUT_FIELDS"]
 
 DEFAULT_MODEL_PATH = str(Path(__file__).resolve().parent.parent / "models" / "biped.xml")
 
@@ -369,6 +370,20 @@ class TrainConfig:
     """Show a tqdm progress bar."""
     tensorboard: bool = True
     """Write TensorBoard event files to <run dir>/tb/."""
+    devices: Union[int, Literal["auto"]] = 1
+    """Devices the run spreads over (`bipedjax.devices`): N, or auto (all this process sees; on a
+    CPU host train.py first gives the process one XLA host device per physical core, on a GPU
+    host all GPUs). On a CPU host N devices are N XLA host devices, which must be set before jax
+    starts: train.py --devices does it. How they share the work is `parallel`. How a process
+    runs, not what it learns: a resume may change it."""
+    parallel: Literal["auto", "data", "seeds", "pipeline"] = "auto"
+    """How the devices share the work: data (the envs, their states and the replay split along
+    the envs, each device sampling its share of every minibatch from its own replay shard, the
+    gradients averaged; parameters replicated), seeds (the seeds split over the devices, no
+    communication: num_seeds a multiple of the devices), pipeline (the actor's env chunk and the
+    learner's chunk on 2 devices at once, each a chunk behind the other; see the README) or auto
+    (seeds when num_seeds is a multiple of more than one device, else data). One device: all
+    but pipeline are the single-device program."""
 
     def validate(self) -> None:
         for name, low in (("num_envs", 1), ("total_steps", 1), ("num_seeds", 1), ("updates_per_step", 0),
@@ -381,6 +396,8 @@ class TrainConfig:
         check(self.replay_capacity >= self.num_envs,
                f"train.replay_capacity ({self.replay_capacity}) must hold at least one step of all envs (num_envs {self.num_envs})")
         check(isinstance(self.ckpt_dir, str) and self.ckpt_dir != "", "train.ckpt_dir must be a non-empty path")
+        devices.check_spec(self.devices)
+        devices.resolve_mode(self.parallel, 1, self.num_seeds)  # a known layout name
 
 
 HOST_FIELDS = ("total_steps", "seed", "ckpt_dir", "resume", "log_interval", "checkpoint_interval",
@@ -389,7 +406,10 @@ HOST_FIELDS = ("total_steps", "seed", "ckpt_dir", "resume", "log_interval", "che
 """TrainConfig fields that never enter the compiled training program: runs differing only in
 them share one program (`bipedjax.trainer`'s memo). A resume may change all of them but `seed`
 (`RESUME_MAY_DIFFER`), since the restored state carries on the seed's random streams."""
-RESUME_MAY_DIFFER = tuple(name for name in HOST_FIELDS if name != "seed")
+LAYOUT_FIELDS = ("devices", "parallel")
+"""TrainConfig fields that say how a process runs the program, not what it learns: they shape the
+compiled program, but a resume may change them (restore onto another device count)."""
+RESUME_MAY_DIFFER = tuple(name for name in HOST_FIELDS if name != "seed") + LAYOUT_FIELDS
 
 
 @dataclass(frozen=True)
@@ -419,5 +439,7 @@ class Config:
             if hasattr(part, "validate"):
                 part.validate()
         check_learner_config(self)
+        if self.train.devices != "auto":  # auto is counted when the program is built
+            devices.check_divisible(self, self.train.devices)
         return self
 

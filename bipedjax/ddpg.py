@@ -24,7 +24,7 @@ deviation; both bound the step).
 
 from __future__ import annotations
 
-from typing import Any, Callable, NamedTuple, Tuple
+from typing import Any, Callable, NamedTuple, Optional, Tuple
 
 import jax
 import jax.numpy as jnp
@@ -101,15 +101,16 @@ class DDPG(ActionNoiseExploration):
     settings: Tuple[str, ...] = ()
     """The `config.algos` sections this learner reads (DDPG: none of its own)."""
 
-    def __init__(self, config, obs_size: int, action_size: int):
+    def __init__(self, config, obs_size: int, action_size: int, grad_axis: Optional[str] = None):
         self.config = config
         self.cfg = config.agent
+        self.grad_axis = grad_axis  # data-parallel: the mesh axis the optimizers average gradients over
         self.obs_size = obs_size
         self.action_size = action_size
         self.noise = ActionNoise(config.exploration, config.env.control_dt, action_size)
         self.actor, self.critic = self.make_networks()
-        self.actor_opt = make_optimizer(self.cfg.actor_lr, self.cfg.grad_clip)
-        self.critic_opt = make_optimizer(self.cfg.critic_lr, self.cfg.grad_clip)
+        self.actor_opt = make_optimizer(self.cfg.actor_lr, self.cfg.grad_clip, grad_axis)
+        self.critic_opt = make_optimizer(self.cfg.critic_lr, self.cfg.grad_clip, grad_axis)
         self.critic_step = gradient_step(self.critic_loss, self.critic_opt)
         self.actor_step = gradient_step(self.actor_loss, self.actor_opt)
 

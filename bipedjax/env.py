@@ -53,8 +53,11 @@ class BipedEnv(brax_base.Env):
         self.config = (config or Config()).validate()
         self.auto_reset = auto_reset
         self.task = Task(self.config)
-        self.mjx_model = mjx.put_model(self.task.mj_model, impl="jax")
-        self._template = mjx.make_data(self.mjx_model, impl="jax")
+        # on this process's first device: in a distributed run jax's default device 0 may be another
+        # process's (the arrays enter the jitted programs as constants, wherever those run)
+        device = jax.local_devices()[0]
+        self.mjx_model = mjx.put_model(self.task.mj_model, device=device, impl="jax")
+        self._template = mjx.make_data(self.mjx_model, device=device, impl="jax")
 
     # brax Env interface -------------------------------------------------------------------
     @property

@@ -49,7 +49,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from bipedjax.checkpoint import best_step, latest_step, run_dirs
-from bipedjax.config import HOST_FIELDS, Config, ConfigError
+from bipedjax.config import HOST_FIELDS, LAYOUT_FIELDS, Config, ConfigError
 from bipedjax.config_io import from_dict, replace_path, replace_paths, to_dict
 from bipedjax.eval_report import EvalError, EvalOptions, evaluate_run, json_safe, write_json
 from bipedjax.presets import preset
@@ -189,10 +189,29 @@ the key, so an arm stored before the field existed keeps its key and its runs. A
 later with an off value that reproduces the old behaviour belongs here."""
 
 
+SEED_EXACT_LAYOUTS = ("auto", "seeds")
+"""train.parallel values under which every seed runs the one-device program of its seed block
+(seeds on the mesh: each device the seed vmap of its share, which differs from a larger vmap
+only in float rounding, as `num_seeds` does, also key-free): the layout then is not part of what
+an arm is."""
+
+
+def comparable(data: Dict[str, Any]) -> Dict[str, Any]:
+    """A config's dict without the layout fields (train.devices, train.parallel) where they do
+    not change what a seed computes (`SEED_EXACT_LAYOUTS`): the runner lays an arm's seeds over
+    `--devices` itself, and specs and store keys from before the layout fields existed stay
+    valid. A data-parallel or pipelined arm keeps them: it is another run."""
+    data = json.loads(json.dumps(data))
+    if data.get("train", {}).get("parallel", "auto") in SEED_EXACT_LAYOUTS:
+        for name in LAYOUT_FIELDS:
+            data["train"].pop(name, None)
+    return data
+
+
 def arm_key(config: Config) -> str:
-    """The store key of an arm: a hash of its config but for `KEY_FREE` and the `KEY_ADDED_OFF`
-    fields at their off value."""
-    data = json_safe(to_dict(config))
+    """The store key of an arm: a hash of its config but for `KEY_FREE`, the layout fields where
+    they are `comparable`'s to drop, and the `KEY_ADDED_OFF` fields at their off value."""
+    data = comparable(json_safe(to_dict(config)))
     for name in KEY_FREE:
         data["train"].pop(name, None)
     for path, off in KEY_ADDED_OFF.items():
@@ -200,6 +219,17 @@ def arm_key(config: Config) -> str:
         if data[section].get(name) == json_safe(off):
             del data[section][name]
     return hashlib.sha1(json.dumps(data, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def seed_layout(config: Config, count: int, devices: int) -> Dict[str, Any]:
+    """The layout overrides of a run of `count` seeds when the runner has `devices` devices:
+    the seeds on the mesh when they fill the devices evenly, else one device; an arm that sets
+    its own layout (data-parallel, pipeline) keeps it."""
+    if config.train.parallel not in SEED_EXACT_LAYOUTS:
+        return {}
+    if devices > 1 and count % devices == 0:
+        return {"train.devices": devices, "train.parallel": "seeds"}
+    return {"train.devices": 1, "train.parallel": "auto"}
 
 
 @dataclass
@@ -231,19 +261,28 @@ def _finished(run_dir: Path, total_steps: int) -> bool:
     return step is not None and step >= total_steps
 
 
-def _blocks(seeds: Sequence[int]) -> List[Tuple[int, int]]:
-    """Consecutive runs (first, count) covering sorted `seeds`."""
+def _blocks(seeds: Sequence[int], devices: int = 1) -> List[Tuple[int, int]]:
+    """Consecutive runs (first, count) covering sorted `seeds`; with several devices a run of
+    consecutive seeds is cut into one of a multiple of the devices (laid on the mesh) and the
+    rest (on one device)."""
     blocks: List[Tuple[int, int]] = []
     for s in sorted(seeds):
         if blocks and blocks[-1][0] + blocks[-1][1] == s:
             blocks[-1] = (blocks[-1][0], blocks[-1][1] + 1)
         else:
             blocks.append((s, 1))
-    return blocks
+    if devices <= 1:
+        return blocks
+    cut = []
+    for first, count in blocks:
+        even = count - count % devices
+        cut += [b for b in ((first, even), (first + even, count - even)) if b[1] > 0]
+    return cut
 
 
-def train_arm(exp: Experiment, arm: Arm, store: Path, say: Callable[[str], None]) -> StoredArm:
-    """Train (or resume) the arm's seeds in the store; returns the stored arm."""
+def train_arm(exp: Experiment, arm: Arm, store: Path, say: Callable[[str], None], devices: int = 1) -> StoredArm:
+    """Train (or resume) the arm's seeds in the store, each run's seeds laid over `devices`
+    devices where they divide (`seed_layout`); returns the stored arm."""
     from bipedjax import trainer  # the trainer (and jax's compile) only when something trains
 
     config = arm_config(exp, arm)
@@ -262,21 +301,25 @@ def train_arm(exp: Experiment, arm: Arm, store: Path, say: Callable[[str], None]
         if latest_step(dirs[0]) is None:  # killed before its first checkpoint: start it again
             say(f"[{exp.name}] arm {arm.name}: seeds {first}..{first + count - 1} restart (no checkpoint yet)")
             config_k = replace_paths(config, {"train.seed": first, "train.num_seeds": count,
-                                              "train.ckpt_dir": str(run_root)})
+                                              "train.ckpt_dir": str(run_root), **seed_layout(config, count, devices)})
         else:
             say(f"[{exp.name}] arm {arm.name}: resuming seeds {first}..{first + count - 1} from step "
                 f"{latest_step(dirs[0]):,}")
             config_k = replace_paths(config, {"train.seed": first, "train.num_seeds": count,
-                                              "train.ckpt_dir": str(run_root), "train.resume": str(run_root)})
+                                              "train.ckpt_dir": str(run_root), "train.resume": str(run_root),
+                                              **seed_layout(config, count, devices)})
         _record_revision(run_root, "resume")
         trainer.run(config_k)
     missing = [s for s in exp.seeds if s not in stored.seed_dirs]
-    for first, count in _blocks(missing):
+    # only seeds laid on the mesh are cut to multiples of the devices; an arm's own layout takes them all
+    for first, count in _blocks(missing, devices if config.train.parallel in SEED_EXACT_LAYOUTS else 1):
+        layout = seed_layout(config, count, devices)
+        on = f", {count // layout['train.devices']} per device" if layout.get("train.devices", 1) > 1 else ""
         say(f"[{exp.name}] arm {arm.name}: training seeds {first}..{first + count - 1} "
-            f"({count} in one program, {total:,} agent steps each) into {stored.run_root(first, count)}")
+            f"({count} in one program{on}, {total:,} agent steps each) into {stored.run_root(first, count)}")
         _record_revision(stored.run_root(first, count), "start")
         trainer.run(replace_paths(config, {"train.seed": first, "train.num_seeds": count,
-                                           "train.ckpt_dir": str(stored.run_root(first, count))}))
+                                           "train.ckpt_dir": str(stored.run_root(first, count)), **layout}))
     return stored
 
 
@@ -437,12 +480,12 @@ def machine() -> Dict[str, Any]:
 def check_spec(exp: Experiment, folder: Path) -> Dict[str, Any]:
     """The spec (with every arm's resolved config) written to, or checked against, spec.json."""
     spec = {"experiment": spec_dict(exp),
-            "configs": {arm.name: to_dict(arm_config(exp, arm)) for arm in exp.arms}}
+            "configs": {arm.name: comparable(to_dict(arm_config(exp, arm))) for arm in exp.arms}}
     path = folder / "spec.json"
     if path.is_file():
         saved = json.loads(path.read_text())
         try:  # a config saved before a field existed reads as that field's legacy value
-            saved["configs"] = {name: to_dict(from_dict(c)) for name, c in saved.get("configs", {}).items()}
+            saved["configs"] = {name: comparable(to_dict(from_dict(c))) for name, c in saved.get("configs", {}).items()}
         except (ConfigError, TypeError):
             pass  # unreadable as a config: it differs
         if json_safe(saved) != json_safe(spec):
@@ -455,9 +498,12 @@ def check_spec(exp: Experiment, folder: Path) -> Dict[str, Any]:
     return spec
 
 
-def run(exp: Experiment, root: Path, say: Callable[[str], None] = print, train: bool = True) -> Dict[str, Any]:
+def run(exp: Experiment, root: Path, say: Callable[[str], None] = print, train: bool = True,
+        devices: int = 1) -> Dict[str, Any]:
     """Train, evaluate and collect an experiment; returns (and writes) results.json's content.
-    `train=False` collects what is trained already and fails on a missing arm."""
+    `train=False` collects what is trained already and fails on a missing arm. `devices`: each
+    run's seeds laid over that many devices where they divide (`seed_layout`; this process must
+    have them: experiment.py --devices)."""
     exp.validate()
     root = Path(root)
     folder = root / exp.name
@@ -466,7 +512,7 @@ def run(exp: Experiment, root: Path, say: Callable[[str], None] = print, train: 
     store = root / "store"
     arms = {}
     for arm in exp.arms:
-        stored = train_arm(exp, arm, store, say) if train else StoredArm(store / arm_key(arm_config(exp, arm)),
+        stored = train_arm(exp, arm, store, say, devices) if train else StoredArm(store / arm_key(arm_config(exp, arm)),
                                                                            arm_config(exp, arm))
         missing = [s for s in exp.seeds if s not in stored.seed_dirs]
         if missing:

@@ -27,6 +27,14 @@ exactly this:
 `noise/sigma`, ...): the trainer and the run log pass every key through to metrics.jsonl and
 TensorBoard without listing them, so a learner adds a metric by returning it.
 
+Data-parallel training (`bipedjax.program` on a mesh of devices, `train.parallel` data) builds
+the learner with `grad_axis`, the name of the mesh axis the minibatch is split along: every
+optimizer of the learner then averages its gradients over that axis (`lax.pmean`) before its
+first link (`average_gradients`), so that each device's update on its share of the minibatch
+applies the same averaged step to the same replicated parameters. A learner that makes its
+optimizers with `make_optimizer(..., grad_axis)` needs nothing else; one built without it runs
+anywhere (evaluation, `load_policy`, tests).
+
 `ActionNoiseExploration` is the default `explore`: the deterministic policy plus the configured
 action noise (`bipedjax.noise`: OU, Gaussian or none), clipped to [-1, 1]. A learner that
 explores its own way (a stochastic actor, per-env noise scales) overrides the two methods.
@@ -34,7 +42,7 @@ explores its own way (a stochastic actor, per-env noise scales) overrides the tw
 
 from __future__ import annotations
 
-from typing import Any, Callable, Dict, Protocol, Tuple
+from typing import Any, Callable, Dict, Optional, Protocol, Tuple
 
 import jax
 import jax.numpy as jnp
@@ -90,10 +98,24 @@ class ActionNoiseExploration:
         return jnp.clip(mu + eps, -1.0, 1.0), noise_state, {"noise/sigma": sigma}
 
 
-def make_optimizer(lr: float, grad_clip: float) -> optax.GradientTransformation:
-    """Adam after clipping the gradient's global L2 norm to `grad_clip` (0: no clipping)."""
+def average_gradients(inner: optax.GradientTransformation, axis_name: str) -> optax.GradientTransformation:
+    """`inner` on the gradients averaged over the mapped axis `axis_name` (`lax.pmean`): the
+    data-parallel link, first in the chain. Its state is `inner`'s own (no extra `EmptyState`
+    link), so an optimizer state and its checkpoint are the same with or without it."""
+
+    def update(grads, state, params=None):
+        return inner.update(jax.lax.pmean(grads, axis_name), state, params)
+
+    return optax.GradientTransformation(inner.init, update)
+
+
+def make_optimizer(lr: float, grad_clip: float, grad_axis: Optional[str] = None) -> optax.GradientTransformation:
+    """Adam after clipping the gradient's global L2 norm to `grad_clip` (0: no clipping); with
+    `grad_axis`, the gradients are first averaged over that mapped axis (`average_gradients`),
+    so the clipping sees the global minibatch's gradient."""
     adam = optax.adam(lr)
-    return optax.chain(optax.clip_by_global_norm(grad_clip), adam) if grad_clip > 0 else adam
+    optimizer = optax.chain(optax.clip_by_global_norm(grad_clip), adam) if grad_clip > 0 else adam
+    return optimizer if grad_axis is None else average_gradients(optimizer, grad_axis)
 
 
 def gradient_step(loss_fn: Callable[..., Tuple[jax.Array, Any]], optimizer: optax.GradientTransformation):

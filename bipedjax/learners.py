@@ -6,8 +6,9 @@
   AlgoSettings        one section per learner that has settings of its own (`config.algos.<name>`,
                       the dataclass living in the learner's file); a learner may read several
                       (td3c51 reads td3's and its own)
-  make_learner(config, obs_size, action_size)
-                      the learner that `config.agent.algo` names
+  make_learner(config, obs_size, action_size, grad_axis=None)
+                      the learner that `config.agent.algo` names (with grad_axis: its
+                      optimizers average gradients over that mesh axis, data-parallel)
   check(config)       the learner's own refusals of a config (TD3: policy_delay must divide
                       updates_per_step); `Config.validate` calls it
 
@@ -20,7 +21,7 @@ imports a learner's module (tests/test_layout.py checks it); the trainer, the ev
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal, Tuple
+from typing import Literal, Optional, Tuple
 
 from bipedjax.checks import check, finite, int_at_least, layer_sizes, nonnegative, positive
 from bipedjax.ddpg import DDPG
@@ -142,7 +143,9 @@ def check_config(config) -> None:
     learner_class(config).check_config(config)
 
 
-def make_learner(config, obs_size: int, action_size: int) -> Learner:
+def make_learner(config, obs_size: int, action_size: int, grad_axis: Optional[str] = None) -> Learner:
     """The learner that `config.agent.algo` names, for obs_size observations and action_size
-    actions (`bipedjax.task.OBS_SIZE`, `bipedjax.robot.ACTION_SIZE`)."""
-    return learner_class(config)(config, obs_size, action_size)
+    actions (`bipedjax.task.OBS_SIZE`, `bipedjax.robot.ACTION_SIZE`); with `grad_axis`, its
+    optimizers average the gradients over that mapped axis (data-parallel training,
+    `bipedjax.learner.average_gradients`)."""
+    return learner_class(config)(config, obs_size, action_size, grad_axis=grad_axis)

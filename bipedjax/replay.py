@@ -12,6 +12,11 @@ pytree state, `insert(state, batch)`, `sample(state, key)`.
 The stored `Transition` holds `next_obs` = the env's `info["final_obs"]` (the true last
 observation, before an auto-reset) and `done` = termination only, so a time-limit truncation is
 bootstrapped (the target uses gamma Q'(next_obs)) and a fall is not.
+
+Data-parallel training splits each seed's buffer into one ring per device along the envs
+(`bipedjax.program`): device d's ring holds its own envs' transitions and is this same buffer
+of capacity / devices rows. `relay_shards` re-lays such a split buffer onto another device
+count (a resume on other devices).
 """
 
 from __future__ import annotations
@@ -81,3 +86,33 @@ class ReplayBuffer:
         """Uniform sample with replacement over the filled rows (the buffer must not be empty)."""
         rows = jax.random.randint(key, (batch_size,), 0, jnp.maximum(state.size, 1))  # (batch_size,)
         return jax.tree.map(lambda buf: jnp.take(buf, rows, axis=0), state.data)
+
+
+def can_relay(capacity: int, num_envs: int) -> bool:
+    """Whether a buffer split into shards along the envs can be re-laid onto another shard count:
+    when its capacity is a whole number of iterations (every ring then holds whole slots of its
+    envs' transitions, one slot per iteration)."""
+    return capacity % num_envs == 0
+
+
+def relay_shards(state: ReplayState, num_envs: int, from_shards: int, to_shards: int) -> ReplayState:
+    """One seed's buffer of `from_shards` equal rings, ring d holding the transitions of envs
+    [d n / from_shards, (d + 1) n / from_shards) one iteration after another (the data-parallel
+    program's layout, `bipedjax.devices`), as `to_shards` such rings: the same transitions in the
+    same slots, so sampling, the ring order and what is overwritten next carry on. One ring is
+    the single-device buffer. Needs `can_relay(capacity, num_envs)`."""
+    capacity = jax.tree.leaves(state.data)[0].shape[0]
+    if not can_relay(capacity, num_envs) or num_envs % from_shards or num_envs % to_shards:
+        raise ValueError(f"cannot re-lay a buffer of {capacity} rows and {num_envs} envs from {from_shards} to "
+                         f"{to_shards} shards")
+    slots = capacity // num_envs
+    old, new = num_envs // from_shards, num_envs // to_shards  # envs per ring
+
+    def relay(x):
+        rest = x.shape[1:]
+        by_slot = jnp.swapaxes(x.reshape(from_shards, slots, old, *rest), 0, 1).reshape(slots, num_envs, *rest)
+        return jnp.swapaxes(by_slot.reshape(slots, to_shards, new, *rest), 0, 1).reshape(capacity, *rest)
+
+    return ReplayState(data=jax.tree.map(relay, state.data),
+                       insert_position=(state.insert_position // old * new).astype(jnp.int32),
+                       size=(state.size // old * new).astype(jnp.int32))

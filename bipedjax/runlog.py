@@ -77,16 +77,18 @@ class RunLog:
     """One seed's metrics.jsonl, TensorBoard writer and episode bookkeeping (host side)."""
 
     def __init__(self, run_dir: Path, tensorboard: bool, host: Optional[Dict[str, Any]] = None,
-                 resume_step: Optional[int] = None):
-        """`host`: a checkpoint's `host_state()` to continue from (on resume)."""
+                 resume_step: Optional[int] = None, write: bool = True):
+        """`host`: a checkpoint's `host_state()` to continue from (on resume). `write` False: the
+        same bookkeeping, nothing written (the other processes of a distributed run)."""
         host = host or {}
         self.run_dir = Path(run_dir)
-        self.run_dir.mkdir(parents=True, exist_ok=True)
         self.path = self.run_dir / "metrics.jsonl"
-        if resume_step is not None and self.path.exists():
-            _truncate_log(self.path, resume_step)
-        self.file = open(self.path, "a", buffering=1)
-        self.writer = SummaryWriter(str(self.run_dir / "tb")) if tensorboard else None
+        if write:
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+            if resume_step is not None and self.path.exists():
+                _truncate_log(self.path, resume_step)
+        self.file = open(self.path if write else os.devnull, "a", buffering=1)
+        self.writer = SummaryWriter(str(self.run_dir / "tb")) if tensorboard and write else None
         self.episodes = host.get("episodes", 0)
         self.recent = collections.deque(host.get("recent_rewards") or [], maxlen=AVERAGE_WINDOW)
         self.best_score: Optional[float] = host.get("best_score")

@@ -20,7 +20,7 @@ would become a select that computes the actor step every time. `key` draws the s
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Tuple
+from typing import Callable, Optional, Tuple
 
 import jax
 import jax.numpy as jnp
@@ -63,9 +63,9 @@ class TD3(DDPG):
     name = "td3"
     settings = ("td3",)
 
-    def __init__(self, config, obs_size: int, action_size: int):
+    def __init__(self, config, obs_size: int, action_size: int, grad_axis: Optional[str] = None):
         self.td3 = config.algos.td3
-        super().__init__(config, obs_size, action_size)
+        super().__init__(config, obs_size, action_size, grad_axis)
 
     @classmethod
     def check_config(cls, config) -> None:

@@ -22,31 +22,35 @@ from pathlib import Path
 from typing import Any, Dict, List, NamedTuple
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
-from bipedjax import checkpoint
+from bipedjax import checkpoint, devices
 from bipedjax.checkpoint import run_dirs
 from bipedjax.config import HOST_FIELDS, Config
 from bipedjax.config_io import to_dict
 from bipedjax.eval_training import Evaluator
-from bipedjax.program import TrainFns, TrainState, make_train, seed_keys
+from bipedjax.pipeline import make_pipeline
+from bipedjax.program import (TrainFns, TrainState, empty_replay, make_train, relay_replay, replay_shards, seed_keys,
+                              seed_template, stack_seeds)
+from bipedjax.replay import can_relay
 from bipedjax.runlog import RunLog
 
 _PROGRAMS: "collections.OrderedDict[str, TrainFns]" = collections.OrderedDict()
 
 
 def get_train(config: Config) -> TrainFns:
-    """`make_train(config)`, memoized over the fields that shape the program (all but
-    `config.HOST_FIELDS`); the two most recent programs are kept."""
+    """`make_train(config)` (`make_pipeline` for the pipeline layout), memoized over the fields that shape the program (all but
+    `config.HOST_FIELDS`); the four most recent programs are kept (a resume onto another device
+    count, and back, reuses them)."""
     data = to_dict(config)
     for name in HOST_FIELDS:
         data["train"].pop(name)
     key = json.dumps(data, sort_keys=True)
     if key not in _PROGRAMS:
-        _PROGRAMS[key] = make_train(config)
-        while len(_PROGRAMS) > 2:
+        layout = devices.layout(config)
+        _PROGRAMS[key] = (make_pipeline if layout.mode == "pipeline" else make_train)(config, layout=layout)
+        while len(_PROGRAMS) > 4:
             _PROGRAMS.popitem(last=False)
     _PROGRAMS.move_to_end(key)
     return _PROGRAMS[key]
@@ -57,10 +61,49 @@ def seed_slice(tree, k: int):
     return jax.tree.map(lambda x: x[k], tree)
 
 
-def stack_seeds(trees: List[Any]):
-    """Stack per-seed pytrees along a new leading axis, as host-made (uncommitted) arrays: arrays
-    restored by orbax are committed to a device, and jit would compile the chunk again for them."""
-    return jax.tree.map(lambda *xs: jnp.asarray(np.stack([np.asarray(x) for x in xs])), *trees)
+def replay_rule(replay_saved: bool, saved_shards: int, shards: int, capacity: int, num_envs: int):
+    """What a resume does with the saved replay buffers: ("keep" | "relay" | "refill", what the
+    resume line adds).
+
+    Kept as saved when the saving run split them into as many rings as this run does
+    (`program.replay_shards`: one per device when data-parallel, else one); re-laid onto this
+    run's rings when the capacity is a whole number of iterations (`replay.can_relay`:
+    replay_capacity a multiple of num_envs, as the default 1,000,000 of 64); refilled with
+    warm-up steps otherwise, and when none was saved."""
+    if not replay_saved:
+        return "refill", " (replay buffer not saved: refilling it with warm-up steps)"
+    if saved_shards == shards:
+        return "keep", ""
+    if can_relay(capacity, num_envs):
+        return "relay", f" (replay buffer re-laid from the saving run's {saved_shards} device shard(s) onto {shards})"
+    return "refill", (f" (replay buffer saved in {saved_shards} device shard(s) cannot be re-laid onto {shards}: "
+                      f"replay_capacity {capacity} is not a multiple of num_envs {num_envs}; refilling it with "
+                      "warm-up steps)")
+
+
+def _resume(config: Config, fns: TrainFns):
+    """(the seed-batched state on the run's devices, the step, each seed's host log state, what
+    the resume line adds) from `train.resume`: every array restored onto this run's layout,
+    whatever device count saved it, and the replay buffers as `replay_rule` says."""
+    t = config.train
+    shards = replay_shards(fns.layout)
+
+    def rule(saved_layout, replay_saved=True):
+        return replay_rule(replay_saved, saved_layout["replay_shards"], shards, t.replay_capacity, t.num_envs)
+
+    restored = checkpoint.restore_run(config, Path(t.resume), seed_template(fns, config),
+                                      lambda saved: rule(saved)[0] != "refill")
+    action, note = rule(restored.layout, restored.replay_saved)
+    states = []
+    for state in restored.states:
+        if action == "refill":
+            replay = empty_replay(fns)
+        elif action == "relay":
+            replay = relay_replay(fns, state.replay, restored.layout["replay_shards"])
+        else:
+            replay = state.replay
+        states.append(state.replace(replay=replay))
+    return stack_seeds(fns, states), restored.step, restored.hosts, note
 
 
 def _chunk_arrays(metrics, k: int) -> Dict[str, Any]:
@@ -90,10 +133,13 @@ def run(config: Config, *, verbose: bool = True) -> RunResult:
     if t.resume is not None:
         checkpoint.check_resume(config, Path(t.resume))  # before any compile
     fns = get_train(config)
-    say = _print if verbose else (lambda msg: None)
+    primary = devices.is_primary()  # process 0 of a distributed run writes logs and evaluations
+    say = _print if verbose and primary else (lambda msg: None)
     buf = fns.buffer
     say(f"replay buffer: {buf.bytes_per_transition} bytes/transition x {buf.capacity:,} = "
         f"{buf.nbytes / 2**20:,.1f} MiB per seed ({t.num_seeds} seed{'s' if t.num_seeds > 1 else ''})")
+    say(f"devices: {devices.describe(fns.layout, config)}")
+    layout = {"devices": fns.layout.size, "parallel": fns.layout.mode, "replay_shards": replay_shards(fns.layout)}
 
     iters_per_chunk = t.chunk_iterations
     steps_per_iteration = t.num_envs
@@ -105,18 +151,15 @@ def run(config: Config, *, verbose: bool = True) -> RunResult:
 
     resume_step, host_states = None, [{} for _ in dirs]
     if t.resume is not None:
-        one_seed = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape[1:], x.dtype),
-                                jax.eval_shape(fns.init, seed_keys(config)))
-        states, resume_step, host_states = checkpoint.restore_run(config, Path(t.resume), one_seed, fns.buffer.init)
-        ts = stack_seeds(states)
+        state, resume_step, host_states, note = _resume(config, fns)
+        ts = fns.carry_of(state)
         iteration = resume_step // steps_per_iteration
-        say(f"resumed {t.resume} at step {resume_step:,}"
-            + ("" if checkpoint.has_replay(Path(t.resume), config) else
-               " (replay buffer not saved: refilling it with warm-up steps)"))
+        say(f"resumed {t.resume} at step {resume_step:,}{note}")
     else:
-        ts = fns.init(seed_keys(config))
+        ts = fns.carry_of(fns.init(devices.replicated(seed_keys(config), fns.layout)))
         iteration = 0
-    logs = [RunLog(d, t.tensorboard, host=h, resume_step=resume_step) for d, h in zip(dirs, host_states)]
+    logs = [RunLog(d, t.tensorboard, host=h, resume_step=resume_step, write=primary)
+            for d, h in zip(dirs, host_states)]
     if resume_step is None:
         for log in logs:
             log.write({"kind": "start", "step": 0, "time": time.time(), "config": to_dict(config),
@@ -140,7 +183,7 @@ def run(config: Config, *, verbose: bool = True) -> RunResult:
         while iteration < total_iterations:
             start = time.perf_counter()
             ts, metrics = fns.chunk(ts)
-            metrics = jax.device_get(metrics)
+            metrics = devices.to_host(metrics)
             elapsed = time.perf_counter() - start
             if first_chunk:
                 compile_seconds, first_chunk = elapsed, False
@@ -168,19 +211,23 @@ def run(config: Config, *, verbose: bool = True) -> RunResult:
             if evaluator is not None and (step // t.eval_interval > last_eval or done):
                 last_eval = step // t.eval_interval
                 wall = _add_wall_time(logs, wall)
+                state = fns.state_of(ts)
                 for k, log in enumerate(logs):
-                    seed_state = seed_slice(ts, k)
-                    m = evaluator(fns.learner.policy_params(seed_state.agent))
-                    if log.log_eval(step, m):
-                        checkpoint.save(best_managers[k], step, seed_state, config, log.host_state(), False)
-                    if k == 0:
+                    seed_state = seed_slice(state, k)
+                    params = devices.local_copy(fns.learner.policy_params(seed_state.agent))  # every process
+                    # process 0 evaluates; every process saves a new best (orbax's multi-host save)
+                    m = evaluator(params) if primary else None
+                    if devices.agree(primary and log.log_eval(step, m)):
+                        checkpoint.save(best_managers[k], step, seed_state, config, log.host_state(), False, layout)
+                    if k == 0 and primary:
                         line = _eval_line(step, m, log, t.num_seeds)
                         (progress.write(line, file=sys.stderr) if progress is not None else say(line))
             if (t.checkpoint_interval and step // t.checkpoint_interval > last_ckpt) or done:
                 last_ckpt = step // t.checkpoint_interval if t.checkpoint_interval else 0
                 wall = _add_wall_time(logs, wall)
+                state = fns.state_of(ts)
                 for k, (mgr, log) in enumerate(zip(managers, logs)):
-                    checkpoint.save(mgr, step, seed_slice(ts, k), config, log.host_state(), t.save_replay)
+                    checkpoint.save(mgr, step, seed_slice(state, k), config, log.host_state(), t.save_replay, layout)
                 saved_step = step
     finally:
         if progress is not None:
@@ -192,7 +239,7 @@ def run(config: Config, *, verbose: bool = True) -> RunResult:
             mgr.close()
     if saved_step is not None:
         say(f"checkpoint: {dirs[0] if len(dirs) == 1 else Path(t.ckpt_dir)} (step {saved_step:,})")
-    return RunResult(fns=fns, state=ts, steps=iteration * steps_per_iteration, records=records,
+    return RunResult(fns=fns, state=fns.state_of(ts), steps=iteration * steps_per_iteration, records=records,
                      compile_seconds=compile_seconds)
 
 

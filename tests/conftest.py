@@ -8,6 +8,11 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 # level compiles them about a quarter faster (also in the command lines the tests start).
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
+# Two XLA host devices (unless XLA_FLAGS sets a count): the tests of the device mesh run 1- and
+# 2-device programs in this process (tests/test_devices.py); everything else uses device 0, as
+# a one-device process does.
+if "xla_force_host_platform_device_count" not in os.environ["XLA_FLAGS"]:
+    os.environ["XLA_FLAGS"] += " --xla_force_host_platform_device_count=2"
 
 
 import jax

@@ -243,6 +243,23 @@ def test_sharding_tables_from_the_committed_result():
             assert line in committed, line
 
 
+def test_modes_tables_and_targets_from_the_committed_result():
+    """modes.py's tables and target lines, from its committed JSON: the same as its committed
+    Markdown, and the summary's ratios the rows' own."""
+    import modes
+
+    result = json.loads((BENCH / "results" / "modes.json").read_text())
+    summary = json.loads(json.dumps(modes.summary(result)))  # JSON's string keys
+    assert summary == result["summary"]
+    two = next(w for w in result["workers"] if w["devices"] == 2 and not w["one_thread_per_program"])
+    rows = {(r["mode"], r["num_envs"]): r for r in two["training"]}
+    assert summary["seeds_on_mesh_over_vmap2"]["64"] == pytest.approx(
+        rows["seeds", 64]["seed_steps_per_s"] / rows["vmap2", 64]["seed_steps_per_s"])
+    text = modes.markdown(result)
+    committed = (BENCH / "results" / "modes.md").read_text()
+    assert text.strip() == committed.strip()
+
+
 def test_readme_lists_every_script():
     readme = (BENCH / "README.md").read_text()
     scripts = sorted(p.name for p in BENCH.glob("*.py") if p.name != "common.py")

@@ -54,6 +54,47 @@ def test_protocol_shapes_ranges_and_finite_metrics(algo, tmp_path):
     assert any(changed)  # the update moved something (networks, optimizer states, counters)
 
 
+@pytest.mark.parametrize("algo", ALGOS)
+def test_data_parallel_updates_match_one_device_on_the_same_global_batch(algo, tmp_path):
+    """Built with grad_axis, a learner on 2 devices, each updating on its half of a minibatch,
+    takes the same steps as the learner on 1 device and the whole minibatch: the gradient
+    average is its optimizers' first link. To float32 summation order (the mean of two half
+    means against one mean): rtol 1e-5. TD3's target smoothing is off here (noise 0), since each
+    device would draw it for its own rows."""
+    from jax.sharding import Mesh, PartitionSpec as P
+
+    from bipedjax.devices import AXIS
+
+    if jax.device_count() < 2:
+        pytest.skip("needs 2 devices (tests/conftest.py gives this process 2 XLA host devices)")
+    config = replace_paths(_config(tmp_path, algo), {"algos.td3.target_noise": 0.0})
+    one = make_learner(config, OBS_SIZE, ACTION_SIZE)
+    split = make_learner(config, OBS_SIZE, ACTION_SIZE, grad_axis=AXIS)
+    state = one.init(jax.random.PRNGKey(0))
+    batch = random_batch(jax.random.PRNGKey(3))
+    keys = jax.random.split(jax.random.PRNGKey(4), 4)  # 4 updates: TD3's actor steps twice
+
+    def learn(learner):
+        return lambda s, b, k: learner.learn(s, lambda _: b, k)[0]
+
+    expected = jax.jit(learn(one))(state, batch, keys)
+    mesh = Mesh(np.array(jax.devices()[:2]), (AXIS,))
+    on_mesh = jax.jit(jax.shard_map(learn(split), mesh=mesh, in_specs=(P(), P(AXIS), P()), out_specs=P(),
+                                    check_vma=False))
+    got = on_mesh(state, batch, keys)
+    for path, a in jax.tree_util.tree_leaves_with_path(got):
+        shards = [np.asarray(s.data) for s in a.addressable_shards]
+        assert all(np.array_equal(shards[0], x) for x in shards[1:]), f"{path}: devices disagree"
+    for (path, a), b in zip(jax.tree_util.tree_leaves_with_path(got), jax.tree.leaves(expected)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-7, err_msg=str(path))
+    moved = [not np.array_equal(a, b) for a, b in zip(jax.tree.leaves(state), jax.tree.leaves(expected))]
+    assert any(moved)
+    # without the average each device would follow its own half: the comparison can fail
+    alone = jax.jit(learn(one))(state, jax.tree.map(lambda x: x[: x.shape[0] // 2], batch), keys)
+    assert not all(np.allclose(a, b, rtol=1e-5, atol=1e-7)
+                   for a, b in zip(jax.tree.leaves(alone), jax.tree.leaves(expected)))
+
+
 @pytest.mark.e2e
 @pytest.mark.parametrize("algo", ALGOS)
 def test_trains_checkpoints_resumes_bit_for_bit_loads_and_evaluates(algo, tmp_path):
