@@ -43,6 +43,12 @@ import io
 import sys
 from typing import List, NamedTuple, Optional
 
+CLI_DEFAULTS = {"train.devices": "auto"}
+"""Where train.py's defaults differ from the library's `Config()`: the run spreads over this
+machine's devices (one XLA host device per physical core on a CPU host, every GPU), laid out as
+`--parallel auto` says; on this project's 2-core CPU the pipeline, 1.38x the one-device program
+(benchmarks/results/modes.md), and its walk held over seeds 0-2 (benchmarks/results/pipeline/).
+`--devices 1` runs the one-device program."""
 ALIASES = {"--reward": "--reward.name"}
 """Flat names for nested options."""
 FLAT_GROUPS = ("train", "agent", "exploration", "algos")
@@ -126,14 +132,14 @@ def parse_config(argv: List[str]):
     if "--preset" in argv and preset_name is None:
         raise UsageError(f"--preset needs a name: {', '.join(PRESETS)}")
     argv = _without_flag(argv, "--preset")
-    default = Config() if preset_name is None else preset(preset_name)
+    default = replace_paths(Config() if preset_name is None else preset(preset_name), CLI_DEFAULTS)
     resume = _flag_value(argv, "--resume")
     if resume is not None:
         if preset_name is not None:
             raise UsageError("--preset cannot be combined with --resume: a resumed run keeps its saved config")
         # The saved config is the default for everything but how this process runs: --devices and
         # --parallel are this command line's (a resume may run on another device count).
-        layout = {f"train.{name}": getattr(TrainConfig(), name) for name in LAYOUT_FIELDS}
+        layout = {**{f"train.{name}": getattr(TrainConfig(), name) for name in LAYOUT_FIELDS}, **CLI_DEFAULTS}
         default = replace_paths(load_config(resume), {"train.resume": resume, "train.ckpt_dir": resume, **layout})
     captured = io.StringIO()
     try:
@@ -188,7 +194,9 @@ def host_devices(argv: List[str], processes: Optional[Processes] = None) -> None
     from bipedjax import devices
 
     value = _flag_value(_expand_aliases(argv), "--devices")
-    if value is None or not (value == "auto" or (value.isdigit() and int(value) >= 1)):
+    if value is None:
+        value = str(CLI_DEFAULTS["train.devices"])
+    if not (value == "auto" or (value.isdigit() and int(value) >= 1)):
         return
     count = devices.host_device_count("auto" if value == "auto" else int(value))
     if processes is not None and value != "auto":

@@ -375,15 +375,17 @@ class TrainConfig:
     CPU host train.py first gives the process one XLA host device per physical core, on a GPU
     host all GPUs). On a CPU host N devices are N XLA host devices, which must be set before jax
     starts: train.py --devices does it. How they share the work is `parallel`. How a process
-    runs, not what it learns: a resume may change it."""
+    runs, not what it learns: a resume may change it. The library's default is 1 (a process
+    sees one CPU device unless told otherwise); train.py's is auto (`train.CLI_DEFAULTS`)."""
     parallel: Literal["auto", "data", "seeds", "pipeline"] = "auto"
     """How the devices share the work: data (the envs, their states and the replay split along
     the envs, each device sampling its share of every minibatch from its own replay shard, the
     gradients averaged; parameters replicated), seeds (the seeds split over the devices, no
     communication: num_seeds a multiple of the devices), pipeline (the actor's env chunk and the
     learner's chunk on 2 devices at once, each a chunk behind the other; see the README) or auto
-    (seeds when num_seeds is a multiple of more than one device, else data). One device: all
-    but pipeline are the single-device program."""
+    (seeds when num_seeds is a multiple of more than one device, else the pipeline on exactly 2
+    devices of one process, else data: what measured fastest, benchmarks/results/modes.md). One
+    device: all but pipeline are the single-device program."""
 
     def validate(self) -> None:
         for name, low in (("num_envs", 1), ("total_steps", 1), ("num_seeds", 1), ("updates_per_step", 0),

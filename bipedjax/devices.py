@@ -115,14 +115,18 @@ def check_spec(spec) -> None:
           f"train.devices must be a positive integer or auto, got {spec!r}")
 
 
-def resolve_mode(parallel: str, count: int, num_seeds: int) -> str:
-    """`train.parallel` for `count` devices: auto is seeds when the seeds fill the devices evenly
-    (count > 1), else data (a mesh of one device is the data layout)."""
+def resolve_mode(parallel: str, count: int, num_seeds: int, processes: int = 1) -> str:
+    """`train.parallel` for `count` devices: auto is what measured fastest on this project's 2-core
+    CPU (benchmarks/results/modes.md): seeds when the seeds fill the devices evenly (count > 1),
+    else the pipeline on exactly 2 devices of one process, else data (a mesh of one device is the
+    data layout: today's one-device program)."""
     check(parallel in ("auto",) + MODES, f"train.parallel: unknown layout {parallel!r}; choose auto, "
                                           + ", ".join(MODES))
     if parallel != "auto":
         return parallel
-    return "seeds" if count > 1 and num_seeds % count == 0 else "data"
+    if count > 1 and num_seeds % count == 0:
+        return "seeds"
+    return "pipeline" if count == 2 and processes == 1 else "data"
 
 
 def check_divisible(config, count: int, mode: Optional[str] = None) -> str:
@@ -190,7 +194,7 @@ def layout(config) -> Layout:
                 "train.py --devices does it)") if kind == "cpu" else ""
         raise ConfigError(f"train.devices: {count} devices asked for, this process sees {len(available)} "
                           f"{kind} device{'s' if len(available) > 1 else ''}{hint}")
-    mode = check_divisible(config, count)
+    mode = check_divisible(config, count, resolve_mode(t.parallel, count, t.num_seeds, jax.process_count()))
     if mode == "pipeline" and jax.process_count() > 1:
         raise ConfigError("train.parallel pipeline runs in one process (its actor and learner on 2 of its devices), "
                           "not in a distributed run")

@@ -63,7 +63,10 @@ def test_auto_layouts_and_more_devices_than_there_are(tmp_path):
     config = tiny_config(tmp_path)  # 2 seeds
     assert devices.layout(config).mode == "data" and devices.layout(config).size == 1
     assert devices.layout(_on(config, 2)).mode == "seeds"  # 2 seeds fill 2 devices
-    assert devices.layout(_on(replace_paths(config, {"train.num_seeds": 1}), 2)).mode == "data"
+    assert devices.layout(_on(replace_paths(config, {"train.num_seeds": 1}), 2)).mode == "pipeline"  # measured fastest
+    assert devices.layout(_on(replace_paths(config, {"train.num_seeds": 3}), 2)).mode == "pipeline"
+    assert devices.resolve_mode("auto", 2, 1, processes=2) == "data"  # the pipeline runs in one process
+    assert devices.resolve_mode("auto", 4, 1) == "data" and devices.resolve_mode("auto", 4, 8) == "seeds"
     assert devices.layout(_on(config, "auto")).size == jax.device_count()
     with pytest.raises(ConfigError, match=f"{jax.device_count() + 2} devices asked for, this process sees"):
         devices.layout(_on(replace_paths(config, {"train.num_envs": 8, "agent.batch_size": 64}),

@@ -104,3 +104,13 @@ def test_preset_paper_gives_the_papers_settings_and_flags_still_apply():
         train.parse_config(["--preset", "fast"])
     with pytest.raises(train.UsageError, match="--preset cannot be combined with --resume"):
         train.parse_config(["--preset", "paper", "--resume", "ckpt/"])
+
+
+def test_train_py_spreads_over_the_machine_by_default():
+    """train.py's default is the machine's devices (the pipeline on this 2-core CPU); the
+    library's Config() stays one device; --devices 1 is the one-device program."""
+    from bipedjax.config import Config
+
+    assert train.parse_config([]).train.devices == "auto" and Config().train.devices == 1
+    assert train.parse_config(["--devices", "1"]).train.devices == 1
+    assert train.CLI_DEFAULTS == {"train.devices": "auto"}
