@@ -1,6 +1,7 @@
 """Train DDPG or TD3 on the biped: all envs act, step, store and learn inside jit-compiled chunks.
 
-  python train.py                                   # the default run; checkpoint in ckpt/
+  python train.py                                   # the default run (the machine's devices: --devices auto); ckpt/
+  python train.py --devices 1                       # the one-device program
   python train.py --num-envs 64 --total-steps 200000 --ckpt-dir runs/a --seed 1
   python train.py --algo td3 --policy-delay 2 --target-noise 0.2 --target-noise-clip 0.5
   python train.py --reward r1 --noise gaussian --sigma 0.2 --actor-lr 3e-4
@@ -21,8 +22,10 @@ paper's settings (DDPG of its Table 1, r3, the MathWorks example's options and r
 the defaults (`bipedjax.presets`); other flags still apply on top. --algo ddpg|td3|td3c51 picks
 the learner; each learner's own options (--policy-delay, --num-atoms, ...) are flat like the rest.
 --devices N|auto spreads the run over N devices (on a CPU host: N XLA host devices, set here before
-jax starts; auto: one per physical core, or every GPU) and --parallel data|seeds|pipeline|auto says
-how (bipedjax.devices); a resume takes them from this command line, not from the saved run.
+jax starts; auto, the default here: one per physical core, or every GPU) and --parallel
+data|seeds|pipeline|auto says how (bipedjax.devices; auto: seeds on the mesh when they fill it,
+else the pipeline on 2 devices, else data); a resume takes them from this command line, not
+from the saved run.
 --distributed joins a run of several processes (hosts) through jax.distributed.initialize:
 --coordinator HOST:PORT, --num-processes N and --process-id I, or the variables
 JAX_COORDINATOR_ADDRESS, JAX_NUM_PROCESSES and JAX_PROCESS_ID, or a SLURM job's own (see the

@@ -451,7 +451,8 @@ def load_policy(ckpt_dir, step: Union[int, str, None] = None) -> Tuple[Policy, C
     run_dir = Path(ckpt_dir)
     where, step, which = select(run_dir, step)
     config = load_config(where, step)
-    state = _restore(where, step, state=ocp.args.StandardRestore()).state
+    # onto this process's first device, whatever devices the saving run used
+    state = _restore(where, step, state=ocp.args.StandardRestore(_saved_abstract(where, step, "state"))).state
     learner = make_learner(config, OBS_SIZE, ACTION_SIZE)
     try:
         agent = _as_structure(jax.eval_shape(learner.init, jax.random.PRNGKey(0)), state["agent"])

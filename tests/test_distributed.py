@@ -82,3 +82,12 @@ def test_two_processes_train_and_one_resumes(tmp_path):
     assert resumed.returncode == 0, resumed.stderr[-3000:]
     assert "resumed" in resumed.stderr and "re-laid from the saving run's 2 device shard(s) onto 1" in resumed.stderr
     assert checkpoint.latest_step(ckpt) == 30
+
+    # the 2-process checkpoint's policy, loaded by a process with one device (evaluate.py's way)
+    code = (f"from bipedjax import load_policy; policy, _ = load_policy({str(ckpt)!r}, 20); "
+            "import numpy as np; print(policy.step, np.asarray(policy(np.zeros((1, 29), np.float32))).shape)")
+    one = {**env, "XLA_FLAGS": "--xla_backend_optimization_level=0 --xla_force_host_platform_device_count=1"}
+    loaded = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=one, capture_output=True, text=True,
+                            timeout=300)
+    assert loaded.returncode == 0, loaded.stderr[-3000:]
+    assert loaded.stdout.split()[-3:] == ["20", "(1,", "6)"]
