@@ -59,6 +59,7 @@ import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
 
+from bipedjax import devices
 from bipedjax.config import DEFAULT_MODEL_PATH, RESUME_MAY_DIFFER, Config, ConfigError
 from bipedjax.config_io import from_dict, replace_path, to_dict
 from bipedjax.env import BipedEnv
@@ -339,13 +340,13 @@ def _saved_abstract(run_dir: Path, step: int, item: str):
 
 
 def _lay_out(x, template):
-    """A restored array laid out as its template's sharding says (a global array, built from the
-    whole array every process holds), or as it is where the template has none."""
+    """A restored array laid out as its template's sharding says (`devices.global_array`: every
+    process holds it whole), or as it is where the template has none."""
     sharding = getattr(template, "sharding", None)
     if sharding is None or not isinstance(x, jax.Array):
         return x
-    host = np.asarray(x)
-    return jax.make_array_from_callback(host.shape, sharding, lambda index: host[index])
+    return devices.global_array(x, sharding)
+
 
 def saved_layout(run_dir: Path, step: int) -> Dict[str, Any]:
     """How the run that wrote checkpoint `step` laid its state on devices (`LAYOUT`); a

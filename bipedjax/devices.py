@@ -75,10 +75,6 @@ def host_device_count(spec) -> int:
 
 def backend_started() -> bool:
     """Whether jax has started its backend (after which the host device count is fixed)."""
-    return _backend_started()
-
-
-def _backend_started() -> bool:
     try:
         from jax._src import xla_bridge
 
@@ -95,7 +91,7 @@ def set_host_devices(count: int) -> None:
     current = re.search(rf"{HOST_DEVICE_FLAG}=(\d+)", flags)
     if current and int(current.group(1)) == count:
         return
-    if _backend_started():
+    if backend_started():
         import jax
 
         if jax.local_devices(backend="cpu") and len(jax.local_devices(backend="cpu")) == count:
@@ -269,6 +265,15 @@ def to_host(tree):
     return multihost_utils.process_allgather(tree, tiled=True)
 
 
+def global_array(x, sharding):
+    """A whole array that every process holds alike (host or device) as a global array laid out
+    by `sharding`: each process puts only its own devices' shards."""
+    import jax
+
+    host = np.asarray(x)
+    return jax.make_array_from_callback(host.shape, sharding, lambda index: host[index])
+
+
 def replicated(x, layout: "Layout"):
     """A host array as a global array replicated over the layout's mesh: what every process of a
     distributed run passes alike (the seeds' keys); on one process the array as it is."""
@@ -276,9 +281,7 @@ def replicated(x, layout: "Layout"):
 
     if jax.process_count() == 1:
         return x
-    host = np.asarray(x)
-    return jax.make_array_from_callback(host.shape, layout.sharding(jax.sharding.PartitionSpec()),
-                                        lambda index: host[index])
+    return global_array(x, layout.sharding(jax.sharding.PartitionSpec()))
 
 
 def local_copy(tree):

@@ -40,9 +40,9 @@ _PROGRAMS: "collections.OrderedDict[str, TrainFns]" = collections.OrderedDict()
 
 
 def get_train(config: Config) -> TrainFns:
-    """`make_train(config)` (`make_pipeline` for the pipeline layout), memoized over the fields that shape the program (all but
-    `config.HOST_FIELDS`); the four most recent programs are kept (a resume onto another device
-    count, and back, reuses them)."""
+    """`make_train(config)` (`make_pipeline` for the pipeline layout), memoized over the fields
+    that shape the program (all but `config.HOST_FIELDS`); the four most recent programs are kept
+    (a resume onto another device count, and back, reuses them)."""
     data = to_dict(config)
     for name in HOST_FIELDS:
         data["train"].pop(name)
@@ -208,10 +208,13 @@ def run(config: Config, *, verbose: bool = True) -> RunResult:
                     records[k].append(log.log(step, iteration, rates))
                 line = _log_line(records[0][-1], t.num_seeds)
                 (progress.write(line, file=sys.stderr) if progress is not None else say(line))
-            if evaluator is not None and (step // t.eval_interval > last_eval or done):
+            evaluate_now = evaluator is not None and (step // t.eval_interval > last_eval or done)
+            save_now = bool(t.checkpoint_interval and step // t.checkpoint_interval > last_ckpt) or done
+            # the checkpointable TrainState (the pipeline stores its pending transitions), once per chunk
+            state = fns.state_of(ts) if evaluate_now or save_now else None
+            if evaluate_now:
                 last_eval = step // t.eval_interval
                 wall = _add_wall_time(logs, wall)
-                state = fns.state_of(ts)
                 for k, log in enumerate(logs):
                     seed_state = seed_slice(state, k)
                     params = devices.local_copy(fns.learner.policy_params(seed_state.agent))  # every process
@@ -222,10 +225,9 @@ def run(config: Config, *, verbose: bool = True) -> RunResult:
                     if k == 0 and primary:
                         line = _eval_line(step, m, log, t.num_seeds)
                         (progress.write(line, file=sys.stderr) if progress is not None else say(line))
-            if (t.checkpoint_interval and step // t.checkpoint_interval > last_ckpt) or done:
+            if save_now:
                 last_ckpt = step // t.checkpoint_interval if t.checkpoint_interval else 0
                 wall = _add_wall_time(logs, wall)
-                state = fns.state_of(ts)
                 for k, (mgr, log) in enumerate(zip(managers, logs)):
                     checkpoint.save(mgr, step, seed_slice(state, k), config, log.host_state(), t.save_replay, layout)
                 saved_step = step

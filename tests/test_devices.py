@@ -74,11 +74,11 @@ def test_auto_layouts_and_more_devices_than_there_are(tmp_path):
 
 
 def test_set_host_devices_edits_xla_flags_before_jax_starts(monkeypatch):
-    monkeypatch.setattr(devices, "_backend_started", lambda: False)
+    monkeypatch.setattr(devices, "backend_started", lambda: False)
     monkeypatch.setenv("XLA_FLAGS", "--xla_backend_optimization_level=0 --xla_force_host_platform_device_count=3")
     devices.set_host_devices(5)
     assert os.environ["XLA_FLAGS"] == "--xla_backend_optimization_level=0 --xla_force_host_platform_device_count=5"
-    monkeypatch.setattr(devices, "_backend_started", lambda: True)
+    monkeypatch.setattr(devices, "backend_started", lambda: True)
     with pytest.raises(RuntimeError, match="already started"):
         devices.set_host_devices(jax.device_count() + 7)
     assert devices.host_device_count("auto") == devices.physical_cores() >= 1
