@@ -126,8 +126,9 @@ class RewardConfig:
     """
 
     name: RewardName = "r1"
-    """Which reward: r1 (Heess et al., Eq. 10; the MathWorks example's), r2 (Eq. 11) or r3 (the
-    paper's proposal, Eq. 12; `--preset paper`)."""
+    """Which reward: r1 (Heess et al., Eq. 10; the MathWorks example's), r2 (Eq. 11), r3 (the
+    paper's proposal, Eq. 12; `--preset paper`) or r3-untuned (r3 with this project's b1..b9
+    before they were tuned, `bipedjax.rewards.R3_UNTUNED`; the b fields do not apply to it)."""
 
     # r1 = v_x - 3 y^2 - 50 zhat^2 + 25 Ts/Tf - 0.02 sum(u_{t-1}^2), as printed.
     r1_forward_velocity: float = 1.0
@@ -166,25 +167,27 @@ class RewardConfig:
     """r2: weight of the height error |(z - h) / h|, h the initial torso height."""
 
     # r3 = b1 v_x - b2 ydot^2 - b3 zdot^2 - b4 (b5 theta^2 + b6 phi^2 + b7 psi^2) - b8 |zddot|
-    #      - b9 sum(u^2). Defaults: v_x dominates at walking speed (0.2 m/s -> +0.2 a step), the
-    # penalties are each a few hundredths at a good gait and grow fast when the torso tips or bounces.
-    b1: float = 1.0
+    #      - b9 sum(u^2). Defaults: the best vector of the sweeps in benchmarks/results/r3-sweep*/
+    # (v3; the vector before them is the reward r3-untuned). A fall ends the episode, so what a
+    # step earns (b1 v_x less the penalties) is what staying up is worth: v_x weighs twice the
+    # rest, the torso's pitch costs more than an early dive earns, yaw, |zddot| and effort are light.
+    b1: float = 2.0
     """r3: weight of v_x."""
     b2: float = 1.0
     """r3: weight of the lateral velocity penalty ydot^2."""
     b3: float = 1.0
     """r3: weight of the vertical velocity penalty zdot^2."""
-    b4: float = 1.0
+    b4: float = 3.0
     """r3: overall weight of the orientation penalty."""
     b5: float = 1.0
     """r3: weight of pitch^2 (theta) inside the orientation penalty."""
     b6: float = 1.0
     """r3: weight of roll^2 (phi) inside the orientation penalty."""
-    b7: float = 1.0
+    b7: float = 0.3
     """r3: weight of yaw^2 (psi) inside the orientation penalty."""
-    b8: float = 0.01
+    b8: float = 0.005
     """r3: weight of |zddot|, the torso's vertical acceleration in m/s^2 (finite difference over Ts)."""
-    b9: float = 0.02
+    b9: float = 0.01
     """r3: weight of the sum of squared current actions (normalized torques u/3 N m)."""
 
     touchdown_height: float = 0.001

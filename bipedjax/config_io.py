@@ -60,6 +60,8 @@ def _from_dict(cls, data: Dict[str, Any]):
             value = _from_dict(sub, value)
         elif isinstance(value, list):
             value = tuple(value)
+        elif names[key].type in (float, "float") and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)  # 2 in a JSON spec is the 2.0 of the defaults: one config, one store key
         kwargs[key] = value
     return cls(**kwargs)
 

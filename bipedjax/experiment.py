@@ -53,6 +53,7 @@ from bipedjax.config import HOST_FIELDS, LAYOUT_FIELDS, Config, ConfigError
 from bipedjax.config_io import from_dict, replace_path, replace_paths, to_dict
 from bipedjax.eval_report import EvalError, EvalOptions, evaluate_run, json_safe, write_json
 from bipedjax.presets import preset
+from bipedjax.rewards import R3_UNTUNED, reward_scales
 from bipedjax.runlog import read_records
 
 REPO = Path(__file__).resolve().parent.parent
@@ -189,6 +190,24 @@ the key, so an arm stored before the field existed keeps its key and its runs. A
 later with an off value that reproduces the old behaviour belongs here."""
 
 
+KEY_UNREAD_COEFFICIENTS = {
+    "r1_forward_velocity": 1.0, "r1_lateral_position": 3.0, "r1_height": 50.0, "r1_alive": 25.0,
+    "r1_prev_action": 0.02, "k1": 1.0, "k2": 0.05, "k3": 0.05, "k4": 0.001, "k5": 3.0, "k6": 50.0,
+    "k7": 25.0, "k8": 0.02, "k9": 1.0, **R3_UNTUNED}
+"""The reward coefficients as the store's first arms were keyed (the defaults of 2026-12-15). A
+coefficient the arm's reward does not read (r1 reads no b, r3 no k) cannot change its runs: it is
+keyed at this value whatever the config says, so a new default for r3's b1..b9 leaves the r1 and
+r2 arms, and the default recipe, at their stored keys. Frozen: never edit these values."""
+
+
+def _key_reward(config: Config, data: Dict[str, Any]) -> None:
+    scales = reward_scales(config.reward)
+    for name, keyed in KEY_UNREAD_COEFFICIENTS.items():
+        moved = dataclasses.replace(config.reward, **{name: getattr(config.reward, name) + 1.0})
+        if reward_scales(moved) == scales:
+            data["reward"][name] = keyed
+
+
 SEED_EXACT_LAYOUTS = ("auto", "seeds")
 """train.parallel values under which every seed runs the one-device program of its seed block
 (seeds on the mesh: each device the seed vmap of its share, which differs from a larger vmap
@@ -210,8 +229,10 @@ def comparable(data: Dict[str, Any]) -> Dict[str, Any]:
 
 def arm_key(config: Config) -> str:
     """The store key of an arm: a hash of its config but for `KEY_FREE`, the layout fields where
-    they are `comparable`'s to drop, and the `KEY_ADDED_OFF` fields at their off value."""
+    they are `comparable`'s to drop, the `KEY_ADDED_OFF` fields at their off value and the reward
+    coefficients its reward does not read (`KEY_UNREAD_COEFFICIENTS`)."""
     data = comparable(json_safe(to_dict(config)))
+    _key_reward(config, data)
     for name in KEY_FREE:
         data["train"].pop(name, None)
     for path, off in KEY_ADDED_OFF.items():
@@ -379,12 +400,16 @@ def evaluate_seed(stored: StoredArm, seed: int, protocol: Protocol, programs: Di
     jobs = [(which, backend, None) for which in protocol.checkpoints for backend in protocol.backends]
     jobs += [("best", "mjx", p) for p in protocol.perturbations]
     out: Dict[str, Any] = {"evaluations": {}, "perturbations": {}}
+    # the same checkpoint on the same keys gives the same episodes: where best is latest, it is
+    # evaluated once (under best's folder)
+    by_step: Dict[Tuple[int, str, Optional[str]], Dict[str, Any]] = {}
     for which, backend, perturbation in jobs:
         if steps[which] is None:
             raise ExperimentError(f"{run_dir} has no {which} checkpoint to evaluate")
         where = evals_dir / _eval_name(which, backend, protocol, perturbation)
         report_path = where / "report.json"
-        report = json.loads(report_path.read_text()) if report_path.is_file() else None
+        same = (steps[which], backend, perturbation.name if perturbation else None)
+        report = by_step.get(same) or (json.loads(report_path.read_text()) if report_path.is_file() else None)
         if report is None or report["checkpoint_step"] != steps[which]:
             options = EvalOptions(step=which, episodes=protocol.episodes, backend=backend, seed=protocol.seed,
                                   overrides=perturbation.overrides if perturbation else (), figures=False,
@@ -398,6 +423,7 @@ def evaluate_seed(stored: StoredArm, seed: int, protocol: Protocol, programs: Di
                 + (f" under {perturbation.name}" if perturbation else "")
                 + f": {report['falls']} of {report['episodes']} fell, res4 {report['gait_counts']['res4']} "
                   f"({time.time() - started:.0f} s)")
+        by_step[same] = report
         if perturbation is None:
             out["evaluations"][f"{which}-{backend}"] = summary(report)
         else:

@@ -157,8 +157,8 @@ def markdown(results: Dict[str, Any], figures: Sequence[str] = ()) -> str:
              f"- Evaluation: {protocol['episodes']} deterministic episodes per checkpoint on fixed keys (seed "
              f"{protocol['seed']}), parameter noise as in training, checkpoints {', '.join(protocol['checkpoints'])} "
              f"on {', '.join(protocol['backends'])}; perturbations on the best checkpoint, MJX",
-             "- Intervals: 95% stratified bootstrap over seeds (rliable), IQM = interquartile mean; with 3 seeds the "
-             "IQM is the mean, and an interval says how far the few seeds spread, not more.", "",
+             "- Intervals: 95% stratified bootstrap over seeds (rliable), IQM = interquartile mean; with 3 seeds or "
+             "fewer the IQM is the mean, and an interval says how far the few seeds spread, not more.", "",
              "## Arms", "", "| arm | base | overrides | training wall-clock (program) | agent steps/s (program) |",
              "|---|---|---|---:|---:|"]
     for name, arm in results["arms"].items():

@@ -22,6 +22,12 @@ from bipedjax.experiment import Arm, Experiment, Perturbation, Protocol
 BUDGET = 2_000_000
 """Agent steps per seed: the default run's (`TrainConfig.total_steps`)."""
 
+CLAIM_SEEDS = (0, 1, 2, 3)
+"""Seeds per arm of the claim experiments: four, not the minimum three. With `--devices 2` four
+seeds are two per device in one program, while a third seed would run alone after the first
+two: on 2 cores four train in about 1.25 times the wall-clock of three (r3-sweep2's and c1-rewards'
+arms: 31 and 35 minutes for the four)."""
+
 
 def _scale(kind: str, label: str, factors) -> Tuple[Perturbation, ...]:
     return tuple(Perturbation(f"{label} x{f:g}", label, f, (f"physics.{kind}={f}",), baseline_size=1.0)
@@ -66,7 +72,7 @@ EXPERIMENTS: Dict[str, Experiment] = {
                     "each reward (r1 is the default).",
         arms=(Arm("r1", description="the default recipe (r1)"), Arm("r2", {"reward.name": "r2"}),
               Arm("r3", {"reward.name": "r3"})),
-        seeds=(0, 1, 2), total_steps=BUDGET, protocol=_protocol(), pairs=(("r3", "r1"), ("r3", "r2"), ("r2", "r1"))),
+        seeds=CLAIM_SEEDS, total_steps=BUDGET, protocol=_protocol(), pairs=(("r3", "r1"), ("r3", "r2"), ("r2", "r1"))),
     "c2-agents": Experiment(
         name="c2-agents",
         description="Claim C2 (the paper's Fig. 14): DDPG with r2 reaches a mean reward of 16.03, TD3 with r1 "
@@ -76,7 +82,7 @@ EXPERIMENTS: Dict[str, Experiment] = {
               Arm("td3-r1-paper", {"reward.name": "r1", "agent.algo": "td3"}, preset="paper"),
               Arm("ddpg-r2-recipe", {"reward.name": "r2", "agent.algo": "ddpg"}),
               Arm("td3-r1-recipe", description="the default recipe (TD3, r1)")),
-        seeds=(0, 1, 2), total_steps=BUDGET, protocol=_protocol(),
+        seeds=CLAIM_SEEDS, total_steps=BUDGET, protocol=_protocol(),
         pairs=(("ddpg-r2-paper", "td3-r1-paper"), ("ddpg-r2-recipe", "td3-r1-recipe"))),
     "c3-noise": Experiment(
         name="c3-noise",
@@ -88,14 +94,14 @@ EXPERIMENTS: Dict[str, Experiment] = {
               Arm("noise-off", {"randomize.enabled": False}),
               Arm("noise-on-dims", {"randomize.leg_length": True, "randomize.foot_size": True,
                                     "randomize.torso_size": True, "randomize.mass": True})),
-        seeds=(0, 1, 2), total_steps=BUDGET, protocol=_protocol(FULL_PERTURBATIONS),
+        seeds=CLAIM_SEEDS, total_steps=BUDGET, protocol=_protocol(FULL_PERTURBATIONS),
         pairs=(("noise-on", "noise-off"), ("noise-on-dims", "noise-on"))),
     "c4-stats": Experiment(
         name="c4-stats",
         description="Claim C4 (the paper's Fig. 5): the episode reward statistics of the paper's setting, mean "
                     "16.03, median 8.86, std 29.83, min -141.24, max 150.57, here with intervals over seeds.",
         arms=(Arm("paper", preset="paper", description="--preset paper (DDPG, r3, 400-300, the MathWorks reset)"),),
-        seeds=(0, 1, 2), total_steps=BUDGET, protocol=_protocol()),
+        seeds=CLAIM_SEEDS, total_steps=BUDGET, protocol=_protocol()),
 }
 """The built-in experiments by name."""
 

@@ -23,6 +23,7 @@ the floor after `min_air_time` in the air). They are opt-in additions to any rew
 
 from __future__ import annotations
 
+from types import SimpleNamespace
 from typing import Any, Callable, Dict, NamedTuple
 
 import jax.numpy as jnp
@@ -174,7 +175,17 @@ def _r3(c) -> Dict[str, float]:
     }
 
 
-REWARD_TABLES: Dict[str, Callable[[Any], Dict[str, float]]] = {"r1": _r1, "r2": _r2, "r3": _r3}
+R3_UNTUNED = {"b1": 1.0, "b2": 1.0, "b3": 1.0, "b4": 1.0, "b5": 1.0, "b6": 1.0, "b7": 1.0, "b8": 0.01, "b9": 0.02}
+"""r3's b1..b9 before the sweeps of `benchmarks/results/r3-sweep*/` (the defaults until 2026-12-16),
+kept as the reward `r3-untuned`; the sweep's vector is `RewardConfig`'s default since."""
+
+
+def _r3_untuned(c) -> Dict[str, float]:
+    return _r3(SimpleNamespace(**R3_UNTUNED))  # the b fields of the config do not apply to it
+
+
+REWARD_TABLES: Dict[str, Callable[[Any], Dict[str, float]]] = {"r1": _r1, "r2": _r2, "r3": _r3,
+                                                               "r3-untuned": _r3_untuned}
 """The rewards by name: each maps a `RewardConfig`'s coefficients to its signed scale table.
 `bipedjax.config` takes the reward names from here."""
 

@@ -122,11 +122,20 @@ def improvement(x_values: Sequence[Optional[float]], y_values: Sequence[Optional
     return Improvement(point, (float(low), float(high)), int(x.size), int(y.size))
 
 
+MIN_VERDICT_SEEDS = 3
+"""Seeds each arm needs before a verdict: with two a side the bootstrap interval of P(X > Y) is
+[0, 0] or [1, 1] whenever the seeds separate, which says nothing about a third seed (at 3 against
+3, complete separation has a one-sided Mann-Whitney p of 0.05)."""
+
+
 def verdict(p: Improvement, threshold: float = 0.5) -> str:
-    """In words: whether X beats Y at this n (the interval of P(X > Y) clear of 0.5) or not."""
+    """In words: whether X beats Y at this n (the interval of P(X > Y) clear of 0.5, with at
+    least `MIN_VERDICT_SEEDS` seeds an arm) or not."""
     low, high = p.ci
     if not (math.isfinite(low) and math.isfinite(high)):
         return "cannot tell (no finite scores)"
+    if min(p.n_x, p.n_y) < MIN_VERDICT_SEEDS:
+        return f"cannot tell with fewer than {MIN_VERDICT_SEEDS} seeds an arm"
     if low > threshold:
         return "X better"
     if high < threshold:

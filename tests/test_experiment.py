@@ -138,3 +138,21 @@ def test_the_built_in_experiments_are_valid():
         exp.validate()
         assert len(exp.seeds) >= (5 if exp.name == "recipe" else 3)  # the seed counts
         assert exp.protocol.episodes >= 50
+
+
+def test_a_whole_number_in_a_spec_is_the_same_arm_as_its_float():
+    exp = _spec()
+    as_int, as_float = (Arm("x", {"reward.name": "r3", "reward.b1": b1}) for b1 in (2, 2.0))
+    assert arm_config(exp, as_int).reward.b1 == 2.0 and isinstance(arm_config(exp, as_int).reward.b1, float)
+    assert arm_key(arm_config(exp, as_int)) == arm_key(arm_config(exp, as_float))
+    three = Arm("x", {"reward.name": "r3", "reward.b1": 3})
+    assert arm_key(arm_config(exp, three)) != arm_key(arm_config(exp, as_float))
+
+
+def test_a_coefficient_the_reward_does_not_read_leaves_the_key():
+    exp = _spec()
+    key = lambda overrides: arm_key(arm_config(exp, Arm("x", overrides)))  # noqa: E731
+    assert key({"reward.name": "r1", "reward.b1": 7.0}) == key({"reward.name": "r1"})  # r1 reads no b
+    assert key({"reward.name": "r3", "reward.b1": 7.0}) != key({"reward.name": "r3"})
+    assert key({"reward.name": "r3", "reward.k5": 7.0}) == key({"reward.name": "r3"})  # nor r3 a k
+    assert key({"reward.name": "r3-untuned", "reward.b1": 7.0}) == key({"reward.name": "r3-untuned"})

@@ -111,12 +111,18 @@ def test_r3_is_eq12():
     assert total(c) == pytest.approx(expected, rel=1e-4)
 
 
+def test_r3_untuned_is_r3_with_the_old_vector_whatever_the_b_fields():
+    old = RewardConfig(name="r3", **rewards.R3_UNTUNED)
+    assert rewards.reward_scales(RewardConfig(name="r3-untuned", b1=5.0, b9=0.0)) == rewards.reward_scales(old)
+    Config(reward=RewardConfig(name="r3-untuned")).validate()
+
+
 def test_extra_scales_add_and_turn_off_terms():
     base = RewardConfig(name="r3")
     with_alive = dataclasses.replace(base, extra_scales={"alive": 10.0})
     assert total(with_alive) == pytest.approx(total(base) + 10.0 * TS / TF, rel=1e-5)
     without_v = dataclasses.replace(base, extra_scales={"forward_velocity": 0.0})
-    assert total(without_v) == pytest.approx(total(base) - STATE["v"][0], rel=1e-5)
+    assert total(without_v) == pytest.approx(total(base) - base.b1 * STATE["v"][0], rel=1e-5)
     assert rewards.reward_scales(without_v)["forward_velocity"] == 0.0  # still in the table
 
 

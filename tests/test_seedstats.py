@@ -43,6 +43,10 @@ def test_probability_of_improvement():
     assert p.ci[0] <= p.probability <= p.ci[1]
     assert seedstats.verdict(p) == "cannot tell at this n"
     assert seedstats.verdict(seedstats.Improvement(0.9, (0.6, 1.0), 5, 5)) == "X better"
+    # two seeds a side that separate give a [0, 0] interval: no verdict from so few
+    two = seedstats.improvement([0.0, 0.06], [0.52, 0.12])
+    assert two.ci == (0.0, 0.0) and seedstats.verdict(two).startswith("cannot tell with fewer than 3")
+    assert seedstats.verdict(seedstats.improvement([0.0, 0.1, 0.2], [0.5, 0.6, 0.7])) == "Y better"
 
 
 def test_nonfinite_seeds_are_counted_not_used():
