@@ -169,8 +169,9 @@ class RewardConfig:
     # r3 = b1 v_x - b2 ydot^2 - b3 zdot^2 - b4 (b5 theta^2 + b6 phi^2 + b7 psi^2) - b8 |zddot|
     #      - b9 sum(u^2). Defaults: the best vector of the sweeps in benchmarks/results/r3-sweep*/
     # (v3; the vector before them is the reward r3-untuned). A fall ends the episode, so what a
-    # step earns (b1 v_x less the penalties) is what staying up is worth: v_x weighs twice the
-    # rest, the torso's pitch costs more than an early dive earns, yaw, |zddot| and effort are light.
+    # step earns (b1 v_x less the penalties) is what staying up is worth: v_x weighs 2 against the
+    # velocity penalties' 1, the torso's pitch (b4 b5 = 3) costs more than an early dive earns, and
+    # yaw, |zddot| and effort are light.
     b1: float = 2.0
     """r3: weight of v_x."""
     b2: float = 1.0
