@@ -39,7 +39,7 @@ from typing import List, Optional
 import bipedjax  # noqa: F401  (chooses mujoco's GL backend before anything imports mujoco)
 from bipedjax import devices, experiment_report
 from bipedjax.experiment import ExperimentError, experiment_from_dict, run
-from bipedjax.experiments import EXPERIMENTS
+from bipedjax.experiments import EXPERIMENTS, PAPER_VALUES
 
 
 def parse_args(argv: Optional[List[str]]) -> argparse.Namespace:
@@ -90,7 +90,8 @@ def main(argv: Optional[List[str]] = None) -> int:
             import jax
 
             count = min(count, jax.device_count())  # a GPU host: its GPUs
-        results = run(exp, args.root, say, train=not args.no_train, devices=count)
+        results = run(exp, args.root, say, train=not args.no_train, devices=count,
+                      paper=PAPER_VALUES.get(exp.name) if args.spec is None else None)
         folder = args.root / exp.name
         written = experiment_report.write(results, folder)
         if args.report_dir is not None and args.report_dir.resolve() != folder.resolve():

@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from bipedjax.learner import ActionNoiseExploration, Metrics, gradient_step, make_optimizer, scan_updates
+from bipedjax.learner import ActionNoiseExploration, Metrics, Mirror, gradient_step, make_optimizer, scan_updates
 from bipedjax.networks import l2_penalty, make_networks
 from bipedjax.noise import ActionNoise
 from bipedjax.replay import Transition
@@ -101,8 +101,10 @@ class DDPG(ActionNoiseExploration):
     settings: Tuple[str, ...] = ()
     """The `config.algos` sections this learner reads (DDPG: none of its own)."""
 
-    def __init__(self, config, obs_size: int, action_size: int, grad_axis: Optional[str] = None):
+    def __init__(self, config, obs_size: int, action_size: int, grad_axis: Optional[str] = None,
+                 mirror: Optional[Mirror] = None):
         self.config = config
+        self.mirror = mirror  # the task's mirror maps, for agent.actor_mirror_loss
         self.cfg = config.agent
         self.grad_axis = grad_axis  # data-parallel: the mesh axis the optimizers average gradients over
         self.obs_size = obs_size
@@ -204,11 +206,29 @@ class DDPG(ActionNoiseExploration):
         loss = td_loss + 0.5 * self.cfg.critic_l2 * l2_penalty(critic_params)
         return loss, CriticStats(td_loss=td_loss, q_mean=jnp.mean(q), target_mean=jnp.mean(target))
 
-    def actor_loss(self, actor_params, critic_params, batch: Transition) -> Tuple[jax.Array, jax.Array]:
+    @property
+    def actor_metric_names(self) -> Tuple[str, ...]:
+        """The metrics of an actor update (`actor_update`)."""
+        return ("losses/actor",) + (("losses/actor_mirror",) if self.cfg.actor_mirror_loss > 0 else ())
+
+    def mirror_error(self, actor_params, obs: jax.Array) -> jax.Array:
+        """mean |mu(mirror(s)) - mirror(mu(s))|^2 over raw observations (N, obs_dim): how far the
+        actor is from acting as its own mirror image (`agent.actor_mirror_loss`)."""
+        if self.mirror is None:
+            raise ValueError("agent.actor_mirror_loss needs the task's mirror maps: build the learner with "
+                             "make_learner(..., mirror=Mirror(...)), as bipedjax.program.biped_learner does")
+        action = self.act(actor_params, obs)
+        return jnp.mean(jnp.sum(jnp.square(self.act(actor_params, self.mirror.obs(obs)) - self.mirror.action(action)),
+                                axis=-1))
+
+    def actor_loss(self, actor_params, critic_params, batch: Transition) -> Tuple[jax.Array, Tuple[jax.Array, ...]]:
         q = self.q_value(critic_params, batch.obs, self.act(actor_params, batch.obs))  # (N,)
         pg_loss = -jnp.mean(q)
         loss = pg_loss + 0.5 * self.cfg.actor_l2 * l2_penalty(actor_params)
-        return loss, pg_loss
+        if self.cfg.actor_mirror_loss > 0:
+            mirror = self.mirror_error(actor_params, batch.obs)
+            return loss + self.cfg.actor_mirror_loss * mirror, (pg_loss, mirror)
+        return loss, (pg_loss,)
 
     # update ------------------------------------------------------------------------------
     def critic_update(self, state: AgentState, batch: Transition, key: jax.Array) -> Tuple[AgentState, Metrics]:
@@ -227,7 +247,7 @@ class DDPG(ActionNoiseExploration):
     def actor_update(self, state: AgentState, batch: Transition) -> Tuple[AgentState, Metrics]:
         """Table 1 lines 11-12: one actor step against the current critic, then every target
         network moves by tau towards its online network."""
-        actor_params, actor_opt_state, pg_loss = self.actor_step(
+        actor_params, actor_opt_state, actor_stats = self.actor_step(
             state.actor_params, state.actor_opt_state, self.actor_critic_params(state), batch)
         tau = self.cfg.tau
         state = state.replace(
@@ -239,7 +259,7 @@ class DDPG(ActionNoiseExploration):
         if self.cfg.policy_average > 0:
             state = state.replace(average_actor_params=optax.incremental_update(
                 actor_params, state.average_actor_params, self.cfg.policy_average))
-        return state, {"losses/actor": pg_loss}
+        return state, dict(zip(self.actor_metric_names, actor_stats))
 
     def update(self, state: AgentState, batch: Transition, key: jax.Array) -> Tuple[AgentState, Metrics]:
         """Table 1 lines 10-12 on one minibatch."""

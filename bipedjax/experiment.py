@@ -54,7 +54,8 @@ from bipedjax.config_io import from_dict, replace_path, replace_paths, to_dict
 from bipedjax.eval_report import EvalError, EvalOptions, evaluate_run, json_safe, write_json
 from bipedjax.presets import preset
 from bipedjax.rewards import R3_UNTUNED, reward_scales
-from bipedjax.runlog import read_records
+from bipedjax.eval_stats import summary as reward_summary
+from bipedjax.runlog import read_records, read_training_log
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -184,7 +185,8 @@ def arm_config(exp: Experiment, arm: Arm) -> Config:
 
 
 KEY_ADDED_OFF = {"agent.policy_average": 0.0, "agent.act_with_average": False,
-                 "exploration.env_sigma_range": (), "agent.normalize_observations": False}
+                 "exploration.env_sigma_range": (), "agent.normalize_observations": False,
+                 "agent.actor_mirror_loss": 0.0}
 """Fields added after the store's first arms, with their off value: at it, a field stays out of
 the key, so an arm stored before the field existed keeps its key and its runs. A field added
 later with an off value that reproduces the old behaviour belongs here."""
@@ -464,8 +466,13 @@ def curves(run_dir: Path) -> Dict[str, Any]:
                    or (r.get("q/mean") is not None and (not math.isfinite(r["q/mean"]) or abs(r["q/mean"]) > 1e4))
                    for r in logs)
     sps = [r["agent_sps"] for r in train if r["agent_sps"]]
+    # every training episode's reward (exploration on), the distribution the paper's Fig. 5 summarizes
+    episode_rewards = read_training_log(log)["episode_reward"]
+    episode_rewards = episode_rewards[np.isfinite(episode_rewards)]
     return {
         "eval": evals, "train": train,
+        "train_episode_reward": ({**reward_summary(episode_rewards), "episodes": int(episode_rewards.size)}
+                                 if episode_rewards.size else None),
         "time_to_walk": None if walk is None else {"step": walk["step"], "wall_seconds": walk["wall_seconds"]},
         "last5_falls": float(np.mean([e["falls"] for e in last])) if last else None,
         "last5_episodes": last[0]["episodes"] if last else None,
@@ -525,11 +532,12 @@ def check_spec(exp: Experiment, folder: Path) -> Dict[str, Any]:
 
 
 def run(exp: Experiment, root: Path, say: Callable[[str], None] = print, train: bool = True,
-        devices: int = 1) -> Dict[str, Any]:
+        devices: int = 1, paper: Optional[Dict[str, Dict[str, float]]] = None) -> Dict[str, Any]:
     """Train, evaluate and collect an experiment; returns (and writes) results.json's content.
     `train=False` collects what is trained already and fails on a missing arm. `devices`: each
     run's seeds laid over that many devices where they divide (`seed_layout`; this process must
-    have them: experiment.py --devices)."""
+    have them: experiment.py --devices). `paper`: the paper's value of a metric for an arm
+    ({arm: {metric key: value}}), kept in results.json for the report to set beside ours."""
     exp.validate()
     root = Path(root)
     folder = root / exp.name
@@ -561,7 +569,7 @@ def run(exp: Experiment, root: Path, say: Callable[[str], None] = print, train: 
     results = {
         "experiment": spec_dict(exp), "arms": results_arms, "git": git_revision(), "machine": machine(),
         "command": " ".join(sys.argv), "collected": time.strftime("%Y-%m-%d %H:%M:%S"),
-        "collect_seconds": time.time() - started,
+        "collect_seconds": time.time() - started, "paper": dict(paper or {}),
     }
     write_json(folder / "results.json", results)
     return results

@@ -50,6 +50,10 @@ def _walk_minutes(seed):
     return None if seed["time_to_walk"] is None else seed["time_to_walk"]["wall_seconds"] / 60.0
 
 
+def _train_reward(stat: str):
+    return lambda seed: (seed.get("train_episode_reward") or {}).get(stat)
+
+
 def _final_average(seed):
     values = [r["average_reward"] for r in seed["train"] if r["average_reward"] is not None]
     return values[-1] if values else None
@@ -75,6 +79,9 @@ METRICS = (
     Metric("reward_std_best_mjx", "episode reward std (best, MJX)", None, _reward("best-mjx", "std"), digits=2),
     Metric("reward_min_best_mjx", "episode reward min (best, MJX)", None, _reward("best-mjx", "min"), digits=2),
     Metric("reward_max_best_mjx", "episode reward max (best, MJX)", None, _reward("best-mjx", "max"), digits=2),
+    *(Metric(f"train_reward_{stat}", f"training episode reward {stat} (every training episode, exploration on)",
+             True if stat == "mean" else None, _train_reward(stat), digits=2)
+      for stat in ("mean", "median", "std", "min", "max")),
     Metric("final_average_reward", "training average reward (last 250 episodes) at the end", True, _final_average,
            digits=2),
     Metric("last5_falls", "falls per in-training evaluation, mean of the last five", False, lambda s: s["last5_falls"],
@@ -191,13 +198,14 @@ def markdown(results: Dict[str, Any], figures: Sequence[str] = ()) -> str:
         if all(a.n == 0 for a in rows.values()):
             continue
         better = "" if m.higher_is_better is None else (" (higher is better)" if m.higher_is_better else " (lower is better)")
-        lines += [f"### {m.label}{better}", "", "| arm | n | mean | 95% CI | IQM | 95% CI | per seed |",
-                  "|---|---:|---:|---|---:|---|---|"]
+        paper = {arm: values[m.key] for arm, values in results.get("paper", {}).items() if m.key in values}
+        lines += [f"### {m.label}{better}", "", "| arm | n | mean | 95% CI | IQM | 95% CI | per seed |"
+                  + (" the paper |" if paper else ""), "|---|---:|---:|---|---:|---|---|" + ("---:|" if paper else "")]
         for arm, a in rows.items():
             n = f"{a.n}" + (f" (+{a.n_nonfinite} without a value)" if a.n_nonfinite else "")
             per_seed = ", ".join(_fmt(v, m) for v in scores(results, arm, m))
             lines.append(f"| {arm} | {n} | {_fmt(a.mean, m)} | {_ci(a.mean_ci, m)} | {_fmt(a.iqm, m)} | "
-                         f"{_ci(a.iqm_ci, m)} | {per_seed} |")
+                         f"{_ci(a.iqm_ci, m)} | {per_seed} |" + (f" {_fmt(paper.get(arm), m)} |" if paper else ""))
         lines.append("")
     pairs = improvements(results)
     if pairs:

@@ -7,7 +7,8 @@
   c3-noise     parameter-space noise makes the policy robust: noise on, off, and on with the body
                dimension terms, each under the full perturbation set
   c4-stats     Fig. 5's reward statistics (mean 16.03, median 8.86, std 29.83, min -141.24,
-               max 150.57) of the paper's setting (`--preset paper`)
+               max 150.57) of the paper's setting (`--preset paper` with r2: Fig. 5's mean is
+               Fig. 14's DDPG-with-r2 run)
 
 Each runs at the default run's budget; arms without overrides are the default recipe, which the
 store trains once for every experiment that uses it (`bipedjax.experiment`).
@@ -99,11 +100,22 @@ EXPERIMENTS: Dict[str, Experiment] = {
     "c4-stats": Experiment(
         name="c4-stats",
         description="Claim C4 (the paper's Fig. 5): the episode reward statistics of the paper's setting, mean "
-                    "16.03, median 8.86, std 29.83, min -141.24, max 150.57, here with intervals over seeds.",
-        arms=(Arm("paper", preset="paper", description="--preset paper (DDPG, r3, 400-300, the MathWorks reset)"),),
+                    "16.03, median 8.86, std 29.83, min -141.24, max 150.57, here with intervals over seeds. "
+                    "Fig. 5's mean is Fig. 14's DDPG-with-r2 mean (16.03), so its run is DDPG with r2 at the "
+                    "paper's settings: c2-agents' ddpg-r2-paper arm, trained once for both.",
+        arms=(Arm("ddpg-r2-paper", {"reward.name": "r2"}, preset="paper",
+                  description="--preset paper with r2 (DDPG of Table 1, 400-300, the MathWorks reset)"),),
         seeds=CLAIM_SEEDS, total_steps=BUDGET, protocol=_protocol()),
 }
 """The built-in experiments by name."""
 
 PAPER_FIG5 = {"mean": 16.03, "median": 8.86, "std": 29.83, "min": -141.24, "max": 150.57}
-"""The paper's reward statistics of its modified reward (Fig. 5)."""
+"""The paper's reward statistics of its DDPG agent's training episodes (Fig. 5)."""
+
+PAPER_VALUES: Dict[str, Dict[str, Dict[str, float]]] = {
+    "c2-agents": {"ddpg-r2-paper": {"train_reward_mean": 16.03}, "td3-r1-paper": {"train_reward_mean": 15.04}},
+    "c4-stats": {"ddpg-r2-paper": {f"train_reward_{stat}": v for stat, v in PAPER_FIG5.items()}},
+}
+"""The paper's figures beside ours in a built-in experiment's report: {experiment: {arm: {metric
+key: value}}}. The paper's mean rewards (Fig. 14's 16.03 and 15.04, Fig. 5's statistics) are over
+the training episodes of its one MATLAB run, so they stand beside our training episodes' statistics."""

@@ -42,7 +42,7 @@ explores its own way (a stochastic actor, per-env noise scales) overrides the tw
 
 from __future__ import annotations
 
-from typing import Any, Callable, Dict, Optional, Protocol, Tuple
+from typing import Any, Callable, Dict, NamedTuple, Optional, Protocol, Tuple
 
 import jax
 import jax.numpy as jnp
@@ -51,6 +51,16 @@ import optax
 from bipedjax.noise import ActionNoise
 
 Metrics = Dict[str, jax.Array]
+
+
+class Mirror(NamedTuple):
+    """The task's left-right mirror image of observations and of actions, (..., obs_dim) and
+    (..., action_dim) (`bipedjax.task.mirror_obs`, `mirror_action`): what `agent.actor_mirror_loss`
+    holds the actor to. The task hands it to the learner (`bipedjax.program.biped_learner`), which
+    knows nothing of the robot."""
+
+    obs: Callable[[jax.Array], jax.Array]
+    action: Callable[[jax.Array], jax.Array]
 
 
 class Learner(Protocol):

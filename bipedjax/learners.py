@@ -25,7 +25,7 @@ from typing import Literal, Optional, Tuple
 
 from bipedjax.checks import check, finite, int_at_least, layer_sizes, nonnegative, positive
 from bipedjax.ddpg import DDPG
-from bipedjax.learner import Learner
+from bipedjax.learner import Learner, Mirror
 from bipedjax.td3 import TD3, TD3Config
 from bipedjax.td3c51 import TD3C51, TD3C51Config
 
@@ -100,6 +100,12 @@ class AgentConfig:
     and `task.mirror_action`; the reward's part that changes sign in the mirror, r2's linear
     v_y, is stored with each transition and flipped), so the critic and actor learn both sides
     of every transition (batch_size must be even). The paper has no mirroring."""
+    actor_mirror_loss: float = 0.0
+    """Weight w of an actor symmetry loss (Yu, Turk & Liu 2018, "Learning Symmetric and Low-Energy
+    Locomotion"): w * mean over the minibatch of |mu(mirror(s)) - mirror(mu(s))|^2 is added to the
+    actor's loss, so the policy acts in a state's mirror image as the mirror image of its action
+    there; a gait with one leg always leading (a skip, a split stance) breaks that. It regularizes
+    the policy, where `mirror_batches` adds mirrored data (either works without the other). 0: off."""
     policy_average: float = 0.0
     """Rate rho of a Polyak average of the actor, average <- (1 - rho) average + rho actor after
     every actor update, which is then the run's policy: the in-training evaluation, the best
@@ -124,6 +130,10 @@ class AgentConfig:
         check(0.0 <= self.discount <= 1.0, f"agent.discount must be in [0, 1], got {self.discount!r}")
         check(self.tau <= 1.0, f"agent.tau must be in (0, 1], got {self.tau!r}")
         int_at_least("agent.batch_size", self.batch_size, 1)
+        nonnegative("agent.actor_mirror_loss", self.actor_mirror_loss)
+        check(self.actor_mirror_loss == 0 or not self.normalize_observations,
+              "agent.actor_mirror_loss with agent.normalize_observations is not supported: the loss mirrors raw "
+              "observations, and the actor sees normalized ones")
         nonnegative("agent.policy_average", self.policy_average)
         check(self.policy_average <= 1.0, f"agent.policy_average must be in [0, 1], got {self.policy_average!r}")
         check(not self.act_with_average or self.policy_average > 0,
@@ -143,9 +153,11 @@ def check_config(config) -> None:
     learner_class(config).check_config(config)
 
 
-def make_learner(config, obs_size: int, action_size: int, grad_axis: Optional[str] = None) -> Learner:
+def make_learner(config, obs_size: int, action_size: int, grad_axis: Optional[str] = None,
+                 mirror: Optional[Mirror] = None) -> Learner:
     """The learner that `config.agent.algo` names, for obs_size observations and action_size
     actions (`bipedjax.task.OBS_SIZE`, `bipedjax.robot.ACTION_SIZE`); with `grad_axis`, its
     optimizers average the gradients over that mapped axis (data-parallel training,
-    `bipedjax.learner.average_gradients`)."""
-    return learner_class(config)(config, obs_size, action_size, grad_axis=grad_axis)
+    `bipedjax.learner.average_gradients`); `mirror`: the task's mirror maps, which
+    `agent.actor_mirror_loss` needs (a policy alone does not)."""
+    return learner_class(config)(config, obs_size, action_size, grad_axis=grad_axis, mirror=mirror)

@@ -57,7 +57,7 @@ from bipedjax import devices
 from bipedjax.config import Config
 from bipedjax.devices import AXIS, Layout
 from bipedjax.env import BipedEnv, State
-from bipedjax.learner import Learner
+from bipedjax.learner import Learner, Mirror
 from bipedjax.learners import make_learner
 from bipedjax.replay import ReplayBuffer, ReplayState, Transition, relay_shards
 from bipedjax.rewards import MIRROR_ODD_TERMS, reward_scales
@@ -68,7 +68,7 @@ from bipedjax.task import OBS_SIZE, mirror_action, mirror_obs
 def biped_learner(config: Config, grad_axis: Optional[str] = None) -> Learner:
     """The learner that `config.agent.algo` names, sized for the biped (with `grad_axis`: its
     optimizers average gradients over that mesh axis)."""
-    return make_learner(config, OBS_SIZE, ACTION_SIZE, grad_axis=grad_axis)
+    return make_learner(config, OBS_SIZE, ACTION_SIZE, grad_axis=grad_axis, mirror=Mirror(mirror_obs, mirror_action))
 
 
 @struct.dataclass

@@ -63,9 +63,9 @@ class TD3(DDPG):
     name = "td3"
     settings = ("td3",)
 
-    def __init__(self, config, obs_size: int, action_size: int, grad_axis: Optional[str] = None):
+    def __init__(self, config, obs_size: int, action_size: int, grad_axis: Optional[str] = None, mirror=None):
         self.td3 = config.algos.td3
-        super().__init__(config, obs_size, action_size, grad_axis)
+        super().__init__(config, obs_size, action_size, grad_axis, mirror)
 
     @classmethod
     def check_config(cls, config) -> None:
@@ -128,7 +128,7 @@ class TD3(DDPG):
         state, critic_metrics = self.critic_update(state, batch, key)
 
         def skip_actor(state, batch):
-            return state, {"losses/actor": jnp.full((), jnp.nan, jnp.float32)}
+            return state, {name: jnp.full((), jnp.nan, jnp.float32) for name in self.actor_metric_names}
 
         state, actor_metrics = jax.lax.cond(state.updates % self.td3.policy_delay == 0,
                                             self.actor_update, skip_actor, state, batch)

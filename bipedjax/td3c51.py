@@ -84,10 +84,10 @@ class TD3C51(TD3):
     name = "td3c51"
     settings = ("td3", "td3c51")
 
-    def __init__(self, config, obs_size: int, action_size: int, grad_axis: Optional[str] = None):
+    def __init__(self, config, obs_size: int, action_size: int, grad_axis: Optional[str] = None, mirror=None):
         self.c51 = config.algos.td3c51
         self.support = jnp.linspace(self.c51.v_min, self.c51.v_max, self.c51.num_atoms, dtype=jnp.float32)  # (A,)
-        super().__init__(config, obs_size, action_size, grad_axis)
+        super().__init__(config, obs_size, action_size, grad_axis, mirror)
 
     def make_networks(self):
         return make_networks(self.cfg, self.action_size, critic_outputs=self.c51.num_atoms)

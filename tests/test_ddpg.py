@@ -138,3 +138,46 @@ def test_observation_normalization_keeps_running_statistics_and_is_part_of_the_p
     expected = learner.act(new.actor_params, np.clip((obs - new.obs_stats.mean) / np.sqrt(new.obs_stats.var + 1e-6),
                                                      -10, 10))
     np.testing.assert_allclose(learner.policy(learner.policy_params(new), obs), expected, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("algo", ["ddpg", "td3"])
+def test_actor_mirror_loss_adds_the_mirror_error_and_makes_the_actor_its_own_mirror(algo):
+    from bipedjax.learner import Mirror
+    from bipedjax.learners import LEARNERS
+    from bipedjax.task import mirror_action, mirror_obs
+
+    def make(weight):
+        return LEARNERS[algo](Config(agent=dataclasses.replace(CFG, actor_mirror_loss=weight, actor_lr=3e-3,
+                                                                     actor_final_init=0.5)), OBS, ACT,
+                               mirror=Mirror(mirror_obs, mirror_action))
+
+    plain, weighted = make(0.0), make(4.0)
+    state = plain.init(jax.random.PRNGKey(5))
+    batch = _batch(jax.random.PRNGKey(6))
+    critic = plain.actor_critic_params(state)
+    loss, (pg,) = plain.actor_loss(state.actor_params, critic, batch)
+    loss_w, (pg_w, error) = weighted.actor_loss(state.actor_params, critic, batch)
+    # by hand: the actor on the mirrored states against the mirrored actions
+    action = np.asarray(plain.policy(state.actor_params, batch.obs))
+    on_mirror = np.asarray(plain.policy(state.actor_params, mirror_obs(batch.obs)))
+    by_hand = np.mean(np.sum((on_mirror - np.asarray(mirror_action(action))) ** 2, axis=-1))
+    assert float(error) == pytest.approx(by_hand, rel=1e-5) and by_hand > 1e-2
+    assert float(pg_w) == pytest.approx(float(pg)) and float(loss_w) == pytest.approx(float(loss) + 4.0 * by_hand, rel=1e-5)
+
+    def train(learner):
+        def body(state, _):
+            return learner.update(state, batch, KEY)
+        return jax.jit(lambda s: jax.lax.scan(body, s, None, length=100))(state)
+
+    (plain_state, plain_metrics), (mirror_state, mirror_metrics) = train(plain), train(weighted)
+    assert "losses/actor_mirror" in mirror_metrics and "losses/actor_mirror" not in plain_metrics
+    after = float(weighted.mirror_error(mirror_state.actor_params, batch.obs))
+    without = float(weighted.mirror_error(plain_state.actor_params, batch.obs))
+    assert after < 0.2 * without, (after, without)
+
+
+def test_actor_mirror_loss_without_the_tasks_mirror_maps_is_refused():
+    learner = DDPG(Config(agent=dataclasses.replace(CFG, actor_mirror_loss=1.0)), OBS, ACT)
+    state = learner.init(jax.random.PRNGKey(7))
+    with pytest.raises(ValueError, match="needs the task's mirror maps"):
+        learner.actor_loss(state.actor_params, state.critic_params, _batch(jax.random.PRNGKey(8)))

@@ -82,6 +82,13 @@ def test_results_hold_every_seed_and_its_evaluations(tiny_run):
             assert s["perturbations"]["friction x0.5"]["episodes"] == 2
             assert [e["step"] for e in s["eval"]] == [10, 20, 30] and s["train"]
             assert all(rev["commit"] == saved["git"]["commit"] for rev in s["trained_by"])
+            # every training episode of the log is in its reward statistics (what the paper's Fig. 5 reports)
+            logged = [json.loads(line) for line in open(f"{s['run_dir']}/metrics.jsonl")]
+            finished = [r["reward"] for r in logged if r.get("kind") == "episode" and r.get("reward") is not None]
+            stats = s["train_episode_reward"]
+            assert stats["episodes"] == len(finished) > 0
+            assert stats["min"] <= stats["median"] <= stats["max"] and stats["mean"] == pytest.approx(
+                sum(finished) / len(finished))
     # the revisions that trained each run: arm b's killed start and its start again
     assert [r["event"] for r in saved["arms"]["a"]["seeds"][0]["trained_by"]] == ["start"]
     assert [r["event"] for r in saved["arms"]["b"]["seeds"][0]["trained_by"]] == ["start", "start"]
@@ -99,6 +106,12 @@ def test_report_has_intervals_pairs_and_figures(tiny_run, tmp_path):
                  "perturbations.png"):
         assert (tmp_path / name).stat().st_size > 5_000, name
     assert len(written) == 6
+    assert "the paper |" not in text
+    # the paper's value of a metric stands beside the arm it belongs to
+    experiment_report.write({**results, "paper": {"b": {"train_reward_mean": 16.03}}}, tmp_path)
+    table = (tmp_path / "report.md").read_text().split("### training episode reward mean")[1].split("###")[0]
+    assert "| the paper |" in table and table.count("16.03") == 1
+    assert [row.split("|")[-2].strip() for row in table.splitlines() if row.startswith(("| a ", "| b "))] == ["–", "16.03"]
 
 
 @pytest.mark.e2e

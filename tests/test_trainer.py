@@ -193,3 +193,16 @@ def test_mirrored_batches_with_r2_store_the_reward_odd_part(first_run, tmp_path)
     lateral_velocity = data.next_obs[:filled, OBS_NAMES.index("vy")]
     np.testing.assert_allclose(data.reward_odd[:filled], -config.reward.k2 * lateral_velocity, rtol=1e-4, atol=1e-6)
     assert np.abs(data.reward_odd[:filled]).max() > 0
+
+
+def test_the_training_program_learns_with_the_actor_mirror_loss(tmp_path):
+    """`agent.actor_mirror_loss` through the trainer's program: the task's mirror maps reach the
+    learner (`program.biped_learner`) and the loss is logged."""
+    from bipedjax.program import make_train
+
+    config = replace_path(tiny_config(tmp_path, num_seeds=1), "agent.actor_mirror_loss", 1.0)
+    fns = make_train(config)
+    state, _ = fns.chunk(fns.init(seed_keys(config)))
+    state, metrics = fns.chunk(state)  # past the warm-up: updates ran
+    mirror = np.asarray(metrics.update["losses/actor_mirror"])[np.asarray(metrics.learning)]
+    assert mirror.size and np.all(np.isfinite(mirror)) and mirror.max() > 0
