@@ -211,22 +211,24 @@ class DDPG(ActionNoiseExploration):
         """The metrics of an actor update (`actor_update`)."""
         return ("losses/actor",) + (("losses/actor_mirror",) if self.cfg.actor_mirror_loss > 0 else ())
 
-    def mirror_error(self, actor_params, obs: jax.Array) -> jax.Array:
+    def mirror_error(self, actor_params, obs: jax.Array, action: Optional[jax.Array] = None) -> jax.Array:
         """mean |mu(mirror(s)) - mirror(mu(s))|^2 over raw observations (N, obs_dim): how far the
-        actor is from acting as its own mirror image (`agent.actor_mirror_loss`)."""
+        actor is from acting as its own mirror image (`agent.actor_mirror_loss`). `action`: mu(obs)
+        where the caller has it already."""
         if self.mirror is None:
             raise ValueError("agent.actor_mirror_loss needs the task's mirror maps: build the learner with "
                              "make_learner(..., mirror=Mirror(...)), as bipedjax.program.biped_learner does")
-        action = self.act(actor_params, obs)
+        action = self.act(actor_params, obs) if action is None else action
         return jnp.mean(jnp.sum(jnp.square(self.act(actor_params, self.mirror.obs(obs)) - self.mirror.action(action)),
                                 axis=-1))
 
     def actor_loss(self, actor_params, critic_params, batch: Transition) -> Tuple[jax.Array, Tuple[jax.Array, ...]]:
-        q = self.q_value(critic_params, batch.obs, self.act(actor_params, batch.obs))  # (N,)
+        action = self.act(actor_params, batch.obs)
+        q = self.q_value(critic_params, batch.obs, action)  # (N,)
         pg_loss = -jnp.mean(q)
         loss = pg_loss + 0.5 * self.cfg.actor_l2 * l2_penalty(actor_params)
         if self.cfg.actor_mirror_loss > 0:
-            mirror = self.mirror_error(actor_params, batch.obs)
+            mirror = self.mirror_error(actor_params, batch.obs, action)
             return loss + self.cfg.actor_mirror_loss * mirror, (pg_loss, mirror)
         return loss, (pg_loss,)
 
