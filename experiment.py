@@ -24,7 +24,7 @@ are under benchmarks/results/<name>/).
 A spec file is the JSON of `bipedjax.experiment.Experiment`: {"name", "description", "arms":
 [{"name", "overrides": {"reward.name": "r2"}, "preset": null}], "seeds": [0, 1], "total_steps",
 "protocol": {"episodes", "seed", "checkpoints", "backends", "perturbations": [{"name", "family",
-"size", "overrides": ["physics.friction=0.5"]}]}, "pairs": [["a", "b"]], "train": {"eval_interval": ...}}.
+"size", "overrides": ["physics.friction=0.5"]}], "overrides": ["randomize.enabled=true"]}, "pairs": [["a", "b"]], "train": {"eval_interval": ...}}.
 """
 
 from __future__ import annotations

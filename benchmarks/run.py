@@ -470,12 +470,14 @@ def main(argv: Optional[Sequence[str]] = None) -> Dict[str, Any]:
         cache = tempfile.TemporaryDirectory(prefix="bipedjax-quick-xla-cache-")
         jax.config.update("jax_compilation_cache_dir", cache.name)
         result["settings"]["jax_compilation_cache_dir"] = cache.name
-        memory = MemoryRun(quick, timeout_s=300, env={**os.environ, "JAX_COMPILATION_CACHE_DIR": cache.name})
+        # the children's limits guard against a hang, not a slow machine: the quick run's brax SAC
+        # child compiled past 300 s on this 2-core machine with a training run beside the tests
+        memory = MemoryRun(quick, timeout_s=900, env={**os.environ, "JAX_COMPILATION_CACHE_DIR": cache.name})
     elif "memory" in args.parts:
         memory = MemoryRun(quick, timeout_s=900)
     # --quick: brax SAC and SB3 alongside the rest (their figures are smoke, not timings), and
     # our trainer's peer entry on the training part's program instead of a second compile of it.
-    peers_child = PeersChild(timeout_s=300) if quick and "peers" in args.parts else None
+    peers_child = PeersChild(timeout_s=900) if quick and "peers" in args.parts else None
     # The same for the env-only program of the training part: the physics part's (same batch and
     # number of steps in --quick; train_sps compiles its own when they differ).
     physics = part("physics", lambda: run_physics(env, num_envs, steps, repeats), lambda p: p.rows)

@@ -2,7 +2,8 @@
 
 An `Experiment` is a named set of `Arm`s (each a set of config overrides on the defaults or on a
 preset), a list of seeds, a budget in agent steps, and an evaluation `Protocol` (episodes per
-checkpoint, fixed episode keys, the checkpoints and engines evaluated, a perturbation set).
+checkpoint, fixed episode keys, the checkpoints and engines evaluated, a perturbation set, and
+optionally the physics every arm is tested on).
 `run(experiment, root)`:
 
   1. trains each arm's seeds, all of one arm in one compiled program (`--num-seeds`), arms one
@@ -51,7 +52,8 @@ import numpy as np
 from bipedjax.checkpoint import best_step, latest_step, run_dirs
 from bipedjax.config import HOST_FIELDS, LAYOUT_FIELDS, Config, ConfigError
 from bipedjax.config_io import from_dict, replace_path, replace_paths, to_dict
-from bipedjax.eval_report import EvalError, EvalOptions, evaluate_run, json_safe, write_json
+from bipedjax.eval_report import EvalError, EvalOptions, apply_overrides, evaluate_run, json_safe, write_json
+from bipedjax.gait import GaitConfig
 from bipedjax.presets import preset
 from bipedjax.rewards import R3_UNTUNED, reward_scales
 from bipedjax.eval_stats import summary as reward_summary
@@ -100,6 +102,11 @@ class Protocol:
     backends: Tuple[str, ...] = ("mjx", "mujoco")
     perturbations: Tuple[Perturbation, ...] = ()
     """Evaluated on the best checkpoint, on MJX."""
+    overrides: Tuple[str, ...] = ()
+    """`evaluate.py --override` items for every evaluation of every arm, before a perturbation's:
+    the physics the arms are tested on when they were trained on different ones (c3-noise tests
+    every arm under the default recipe's parameter noise, so an arm trained without noise is not
+    tested on the nominal robot). By default each arm is tested on its own training noise."""
 
 
 @dataclass(frozen=True)
@@ -128,6 +135,12 @@ class Experiment:
                 raise ExperimentError(f"experiment {self.name}: pair ({a}, {b}) names an arm it does not have")
         if self.protocol.episodes < 1 or self.total_steps < 1:
             raise ExperimentError(f"experiment {self.name}: episodes and total_steps must be >= 1")
+        try:  # the evaluation overrides are refused now, as the arms' are, not after training
+            apply_overrides(Config(), GaitConfig(), self.protocol.overrides)
+            for p in self.protocol.perturbations:
+                apply_overrides(Config(), GaitConfig(), p.overrides)
+        except EvalError as err:
+            raise ExperimentError(f"experiment {self.name}: bad evaluation override: {err}") from None
         for arm in self.arms:
             arm_config(self, arm)  # refuses unknown keys and bad values now, before anything trains
         return self
@@ -145,7 +158,7 @@ def experiment_from_dict(data: Dict[str, Any]) -> Experiment:
             Perturbation(p["name"], p["family"], float(p["size"]), tuple(p["overrides"]), p.get("baseline_size"),
                          p.get("unit", "factor on the drawn value"))
             for p in protocol.get("perturbations", ()))
-        for key in ("checkpoints", "backends"):
+        for key in ("checkpoints", "backends", "overrides"):
             if key in protocol:
                 protocol[key] = tuple(protocol[key])
         return Experiment(
@@ -386,11 +399,26 @@ def summary(report: Dict[str, Any]) -> Dict[str, Any]:
     }
 
 
-def _eval_name(which: str, backend: str, protocol: Protocol, perturbation: Optional[Perturbation] = None) -> str:
+def _digest(items: Sequence[str]) -> str:
+    return hashlib.sha1(json.dumps(list(items)).encode()).hexdigest()[:8]
+
+
+def effective_overrides(config: Config, protocol: Protocol) -> Tuple[str, ...]:
+    """The protocol's evaluation overrides where they change this arm's config, else (): an arm
+    already trained on the tested physics keeps its evaluations' names (and cached results)."""
+    if not protocol.overrides:
+        return ()
+    changed, gait_cfg, scale, _ = apply_overrides(config, GaitConfig(), protocol.overrides)
+    return () if (changed == config and gait_cfg == GaitConfig() and not scale) else tuple(protocol.overrides)
+
+
+def _eval_name(which: str, backend: str, protocol: Protocol, perturbation: Optional[Perturbation] = None,
+               overrides: Sequence[str] = ()) -> str:
     name = f"{which}-{backend}-e{protocol.episodes}-k{protocol.seed}"
+    if overrides:
+        name += f"-o{_digest(overrides)}"
     if perturbation is not None:
-        digest = hashlib.sha1(json.dumps(list(perturbation.overrides)).encode()).hexdigest()[:8]
-        name += f"-p{digest}"
+        name += f"-p{_digest(perturbation.overrides)}"
     return name
 
 
@@ -401,6 +429,7 @@ def evaluate_seed(stored: StoredArm, seed: int, protocol: Protocol, programs: Di
     steps = {"best": best_step(run_dir), "latest": latest_step(run_dir)}
     jobs = [(which, backend, None) for which in protocol.checkpoints for backend in protocol.backends]
     jobs += [("best", "mjx", p) for p in protocol.perturbations]
+    tested_on = effective_overrides(stored.config, protocol)
     out: Dict[str, Any] = {"evaluations": {}, "perturbations": {}}
     # the same checkpoint on the same keys gives the same episodes: where best is latest, it is
     # evaluated once (under best's folder)
@@ -408,13 +437,14 @@ def evaluate_seed(stored: StoredArm, seed: int, protocol: Protocol, programs: Di
     for which, backend, perturbation in jobs:
         if steps[which] is None:
             raise ExperimentError(f"{run_dir} has no {which} checkpoint to evaluate")
-        where = evals_dir / _eval_name(which, backend, protocol, perturbation)
+        where = evals_dir / _eval_name(which, backend, protocol, perturbation, tested_on)
         report_path = where / "report.json"
         same = (steps[which], backend, perturbation.name if perturbation else None)
         report = by_step.get(same) or (json.loads(report_path.read_text()) if report_path.is_file() else None)
         if report is None or report["checkpoint_step"] != steps[which]:
             options = EvalOptions(step=which, episodes=protocol.episodes, backend=backend, seed=protocol.seed,
-                                  overrides=perturbation.overrides if perturbation else (), figures=False,
+                                  overrides=tested_on + (perturbation.overrides if perturbation else ()),
+                                  figures=False,
                                   video=False)
             started = time.time()
             try:
@@ -521,6 +551,10 @@ def check_spec(exp: Experiment, folder: Path) -> Dict[str, Any]:
             saved["configs"] = {name: comparable(to_dict(from_dict(c))) for name, c in saved.get("configs", {}).items()}
         except (ConfigError, TypeError):
             pass  # unreadable as a config: it differs
+        try:  # and a spec saved before a protocol field existed, as that field's default
+            saved["experiment"] = spec_dict(experiment_from_dict(saved["experiment"]))
+        except (ExperimentError, KeyError, TypeError):
+            pass
         if json_safe(saved) != json_safe(spec):
             what = "the experiment" if saved.get("experiment") != spec_dict(exp) else "an arm's resolved config (the defaults changed)"
             raise ExperimentError(f"experiment {exp.name}: {what} differs from the one in {path}; "

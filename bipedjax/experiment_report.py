@@ -92,8 +92,9 @@ METRICS = (
 )
 METRIC_BY_KEY = {m.key: m for m in METRICS}
 PAIR_METRICS = ("up_best_mjx", "res4_best_mjx", "up_best_mujoco", "res4_best_mujoco", "up_latest_mjx",
-                "final_average_reward")
-"""The metrics that P(A > B) is given for, for every pair of the spec."""
+                "final_average_reward", "train_reward_mean")
+"""The metrics that P(A > B) is given for, for every pair of the spec (the mean reward of every
+training episode is the paper's Fig. 14 and Fig. 5 measure)."""
 HEADLINE = ("up_best_mjx", "up_best_mujoco", "res4_best_mjx", "up_latest_mjx", "speed_best_mjx", "drift_best_mjx")
 
 
@@ -162,7 +163,10 @@ def markdown(results: Dict[str, Any], figures: Sequence[str] = ()) -> str:
              f"- Seeds {exp['seeds'][0]}–{exp['seeds'][-1]} ({len(exp['seeds'])} per arm, all of an arm in one "
              f"`--num-seeds` program), {exp['total_steps']:,} agent steps per seed",
              f"- Evaluation: {protocol['episodes']} deterministic episodes per checkpoint on fixed keys (seed "
-             f"{protocol['seed']}), parameter noise as in training, checkpoints {', '.join(protocol['checkpoints'])} "
+             f"{protocol['seed']}), "
+             + ("parameter noise as in training" if not protocol.get("overrides") else
+                "every arm under the protocol's overrides (" + ", ".join(f"`{o}`" for o in protocol["overrides"]) + ")")
+             + f", checkpoints {', '.join(protocol['checkpoints'])} "
              f"on {', '.join(protocol['backends'])}; perturbations on the best checkpoint, MJX",
              "- Intervals: 95% stratified bootstrap over seeds (rliable), IQM = interquartile mean; with 3 seeds or "
              "fewer the IQM is the mean, and an interval says how far the few seeds spread, not more.", "",

@@ -16,8 +16,10 @@ store trains once for every experiment that uses it (`bipedjax.experiment`).
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Dict, Tuple
 
+from bipedjax.config import RandomizeConfig
 from bipedjax.experiment import Arm, Experiment, Perturbation, Protocol
 
 BUDGET = 2_000_000
@@ -58,6 +60,12 @@ SHORT_PERTURBATIONS = _scale("friction", "friction", (0.5,)) + _scale("mass", "l
 
 DEFAULT = Arm("default", description="the default recipe (train.py on defaults)")
 
+DEFAULT_NOISE = tuple(f"randomize.{f.name}={str(getattr(RandomizeConfig(), f.name)).lower()}"
+                      for f in dataclasses.fields(RandomizeConfig))
+"""Evaluation overrides that set every arm's parameter noise to the default recipe's (on: contact
+stiffness, damping and friction at std 0.1; no mass or body-dimension noise), so that arms
+trained with other noise are tested on the same physics."""
+
 
 def _protocol(perturbations=SHORT_PERTURBATIONS) -> Protocol:
     return Protocol(episodes=50, seed=0, perturbations=perturbations)
@@ -90,12 +98,14 @@ EXPERIMENTS: Dict[str, Experiment] = {
         description="Claim C3 (the paper): parameter-space noise makes the policy robust. The default recipe "
                     "with parameter noise on (contact stiffness, damping, friction; the default), off, and on "
                     "with the body-dimension terms (leg lengths, foot and torso sizes, masses), each evaluated "
-                    "over the full perturbation set.",
+                    "over the full perturbation set. Every arm is tested on the default's parameter noise "
+                    "(DEFAULT_NOISE), the perturbations on top of it.",
         arms=(Arm("noise-on", description="the default recipe"),
               Arm("noise-off", {"randomize.enabled": False}),
               Arm("noise-on-dims", {"randomize.leg_length": True, "randomize.foot_size": True,
                                     "randomize.torso_size": True, "randomize.mass": True})),
-        seeds=CLAIM_SEEDS, total_steps=BUDGET, protocol=_protocol(FULL_PERTURBATIONS),
+        seeds=CLAIM_SEEDS, total_steps=BUDGET,
+        protocol=Protocol(episodes=50, seed=0, perturbations=FULL_PERTURBATIONS, overrides=DEFAULT_NOISE),
         pairs=(("noise-on", "noise-off"), ("noise-on-dims", "noise-on"))),
     "c4-stats": Experiment(
         name="c4-stats",

@@ -3,6 +3,7 @@ per checkpoint on both engines and one perturbation. results.json has every seed
 the intervals, a run killed after its first arm resumes without retraining it, a changed spec is
 refused, and the command line reports in one line."""
 
+import dataclasses
 import json
 
 import pytest
@@ -130,6 +131,30 @@ def test_evaluations_are_read_back_and_a_changed_spec_is_refused(tiny_run):
         run(_spec(seeds=(0, 1, 2)), root, say=lambda msg: None)
     with pytest.raises(ExperimentError, match="unknown config key"):
         run(_spec(name="bad", arms=(Arm("x", {"agent.nope": 1}),), pairs=()), root, say=lambda msg: None)
+
+
+@pytest.mark.e2e
+def test_the_protocol_tests_every_arm_on_the_same_physics(tiny_run):
+    exp, root, results, _ = tiny_run
+    key = arm_key(arm_config(exp, exp.arms[0]))
+    # an override that is the arm's own training noise changes nothing: the same evaluations, read back
+    same = run(_spec(name="tiny-same", arms=exp.arms[:1], pairs=(),
+                     protocol=dataclasses.replace(exp.protocol, overrides=("randomize.enabled=true",))),
+               root, say=lambda msg: None)
+    assert same["arms"]["a"]["seeds"][0]["evaluations"] == results["arms"]["a"]["seeds"][0]["evaluations"]
+    before = sorted(p.name for p in (root / "store" / key / "evals" / "seed0").iterdir())
+    # one that changes it is applied to every evaluation, perturbations included, under its own names
+    off = run(_spec(name="tiny-off", arms=exp.arms[:1], pairs=(),
+                    protocol=dataclasses.replace(exp.protocol, overrides=("randomize.enabled=false",))),
+              root, say=lambda msg: None)
+    after = sorted(p.name for p in (root / "store" / key / "evals" / "seed0").iterdir())
+    assert len(after) == 2 * len(before) and set(before) < set(after)
+    for name in set(after) - set(before):
+        report = json.loads((root / "store" / key / "evals" / "seed0" / name / "report.json").read_text())
+        assert report["param_noise"] is False and report["overrides"]["randomize.enabled"] is False
+    assert set(off["arms"]["a"]["seeds"][0]["perturbations"]) == {"friction x0.5"}
+    with pytest.raises(ExperimentError, match="bad evaluation override"):
+        _spec(protocol=Protocol(episodes=2, overrides=("randomize.nope=1",))).validate()
 
 
 def test_command_line_lists_and_refuses_in_one_line(capsys):
