@@ -540,22 +540,34 @@ def machine() -> Dict[str, Any]:
             "jax": jax.__version__, "devices": [str(d) for d in jax.devices()]}
 
 
+def _spec_config(config: Config) -> Dict[str, Any]:
+    """An arm's config as spec.json is compared: `comparable`, and the reward coefficients its
+    reward does not read at their keyed values, as `arm_key` has them (a new r3 default must not
+    refuse a saved r1 arm's spec, whose runs it cannot change)."""
+    data = comparable(json_safe(to_dict(config)))
+    _key_reward(config, data)
+    return data
+
+
 def check_spec(exp: Experiment, folder: Path) -> Dict[str, Any]:
-    """The spec (with every arm's resolved config) written to, or checked against, spec.json."""
+    """The spec (with every arm's resolved config) written to, or checked against, spec.json.
+    Written in full; compared as `_spec_config` has the configs."""
+    configs = {arm.name: arm_config(exp, arm) for arm in exp.arms}
     spec = {"experiment": spec_dict(exp),
-            "configs": {arm.name: comparable(to_dict(arm_config(exp, arm))) for arm in exp.arms}}
+            "configs": {name: comparable(to_dict(config)) for name, config in configs.items()}}
     path = folder / "spec.json"
     if path.is_file():
         saved = json.loads(path.read_text())
+        compared = {**spec, "configs": {name: _spec_config(config) for name, config in configs.items()}}
         try:  # a config saved before a field existed reads as that field's legacy value
-            saved["configs"] = {name: comparable(to_dict(from_dict(c))) for name, c in saved.get("configs", {}).items()}
+            saved["configs"] = {name: _spec_config(from_dict(c)) for name, c in saved.get("configs", {}).items()}
         except (ConfigError, TypeError):
             pass  # unreadable as a config: it differs
         try:  # and a spec saved before a protocol field existed, as that field's default
             saved["experiment"] = spec_dict(experiment_from_dict(saved["experiment"]))
         except (ExperimentError, KeyError, TypeError):
             pass
-        if json_safe(saved) != json_safe(spec):
+        if json_safe(saved) != json_safe(compared):
             what = "the experiment" if saved.get("experiment") != spec_dict(exp) else "an arm's resolved config (the defaults changed)"
             raise ExperimentError(f"experiment {exp.name}: {what} differs from the one in {path}; "
                                   "pass another --root or remove that folder to start over")

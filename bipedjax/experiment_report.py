@@ -54,6 +54,11 @@ def _train_reward(stat: str):
     return lambda seed: (seed.get("train_episode_reward") or {}).get(stat)
 
 
+def _perturbed_up(seed):
+    rates = [p["up_rate"] for p in (seed.get("perturbations") or {}).values() if p.get("up_rate") is not None]
+    return float(np.mean(rates)) if rates else None
+
+
 def _final_average(seed):
     values = [r["average_reward"] for r in seed["train"] if r["average_reward"] is not None]
     return values[-1] if values else None
@@ -70,6 +75,8 @@ METRICS = (
     Metric("up_latest_mujoco", "episodes without a fall (latest checkpoint, MuJoCo C)", True,
            _eval("latest-mujoco", "up_rate"), True),
     Metric("res4_latest_mjx", "res4 share (latest checkpoint, MJX)", True, _eval("latest-mjx", "res4_share"), True),
+    Metric("up_perturbed_best_mjx", "episodes without a fall, mean over the perturbation set (best, MJX)", True,
+           _perturbed_up, True),
     Metric("speed_best_mjx", "forward speed, m/s (best, MJX)", None, _eval("best-mjx", "forward_speed")),
     Metric("drift_best_mjx", "lateral drift, m (best, MJX)", False, _eval("best-mjx", "lateral_drift")),
     Metric("torque_rms_best_mjx", "torque RMS, N m (best, MJX)", False, _eval("best-mjx", "torque_rms")),
@@ -92,9 +99,11 @@ METRICS = (
 )
 METRIC_BY_KEY = {m.key: m for m in METRICS}
 PAIR_METRICS = ("up_best_mjx", "res4_best_mjx", "up_best_mujoco", "res4_best_mujoco", "up_latest_mjx",
-                "final_average_reward", "train_reward_mean")
+                "up_perturbed_best_mjx", "final_average_reward", "train_reward_mean")
 """The metrics that P(A > B) is given for, for every pair of the spec (the mean reward of every
-training episode is the paper's Fig. 14 and Fig. 5 measure)."""
+training episode is the paper's Fig. 14 and Fig. 5 measure; the mean over the perturbation set is
+claim C3's robustness, one number a seed so that the pair is not judged perturbation by
+perturbation on 4 seeds)."""
 HEADLINE = ("up_best_mjx", "up_best_mujoco", "res4_best_mjx", "up_latest_mjx", "speed_best_mjx", "drift_best_mjx")
 
 

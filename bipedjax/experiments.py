@@ -67,8 +67,8 @@ stiffness, damping and friction at std 0.1; no mass or body-dimension noise), so
 trained with other noise are tested on the same physics."""
 
 
-def _protocol(perturbations=SHORT_PERTURBATIONS) -> Protocol:
-    return Protocol(episodes=50, seed=0, perturbations=perturbations)
+def _protocol(perturbations=SHORT_PERTURBATIONS, overrides=()) -> Protocol:
+    return Protocol(episodes=50, seed=0, perturbations=perturbations, overrides=overrides)
 
 
 EXPERIMENTS: Dict[str, Experiment] = {
@@ -105,7 +105,7 @@ EXPERIMENTS: Dict[str, Experiment] = {
               Arm("noise-on-dims", {"randomize.leg_length": True, "randomize.foot_size": True,
                                     "randomize.torso_size": True, "randomize.mass": True})),
         seeds=CLAIM_SEEDS, total_steps=BUDGET,
-        protocol=Protocol(episodes=50, seed=0, perturbations=FULL_PERTURBATIONS, overrides=DEFAULT_NOISE),
+        protocol=_protocol(FULL_PERTURBATIONS, overrides=DEFAULT_NOISE),
         pairs=(("noise-on", "noise-off"), ("noise-on-dims", "noise-on"))),
     "c4-stats": Experiment(
         name="c4-stats",

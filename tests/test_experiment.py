@@ -194,3 +194,28 @@ def test_a_coefficient_the_reward_does_not_read_leaves_the_key():
     assert key({"reward.name": "r3", "reward.b1": 7.0}) != key({"reward.name": "r3"})
     assert key({"reward.name": "r3", "reward.k5": 7.0}) == key({"reward.name": "r3"})  # nor r3 a k
     assert key({"reward.name": "r3-untuned", "reward.b1": 7.0}) == key({"reward.name": "r3-untuned"})
+
+
+def test_a_saved_spec_differing_in_an_unread_coefficient_is_the_same_spec(tmp_path):
+    from bipedjax.experiment import check_spec
+
+    exp = _spec(arms=(Arm("a", {**TINY, "reward.name": "r1"}),), pairs=())
+    check_spec(exp, tmp_path)
+    saved = json.loads((tmp_path / "spec.json").read_text())
+    assert saved["configs"]["a"]["reward"]["b1"] == arm_config(exp, exp.arms[0]).reward.b1  # written in full
+    saved["configs"]["a"]["reward"]["b1"] += 7.0  # a spec saved when r3's default b1 was another
+    (tmp_path / "spec.json").write_text(json.dumps(saved))
+    check_spec(exp, tmp_path)  # r1 reads no b: its runs are the same
+    saved["configs"]["a"]["reward"]["r1_height"] += 7.0  # one r1 reads
+    (tmp_path / "spec.json").write_text(json.dumps(saved))
+    with pytest.raises(ExperimentError, match="resolved config"):
+        check_spec(exp, tmp_path)
+
+
+def test_robustness_is_one_number_a_seed_over_the_perturbation_set():
+    metric = experiment_report.METRIC_BY_KEY["up_perturbed_best_mjx"]
+    seed = {"perturbations": {"friction x0.5": {"up_rate": 0.5}, "link masses x1.25": {"up_rate": 1.0},
+                              "contact stiffness x2": {"up_rate": 0.0}}}
+    assert metric.value(seed) == pytest.approx(0.5)
+    assert metric.value({"perturbations": {}}) is None  # no perturbation set: no score, not 0
+    assert "up_perturbed_best_mjx" in experiment_report.PAIR_METRICS
