@@ -242,12 +242,20 @@ def comparable(data: Dict[str, Any]) -> Dict[str, Any]:
     return data
 
 
+def _spec_config(config: Config) -> Dict[str, Any]:
+    """An arm's config as spec.json is compared and as its store key starts: `comparable`, and
+    the reward coefficients its reward does not read at their keyed values (a new r3 default must
+    not refuse a saved r1 arm's spec, whose runs it cannot change)."""
+    data = comparable(json_safe(to_dict(config)))
+    _key_reward(config, data)
+    return data
+
+
 def arm_key(config: Config) -> str:
     """The store key of an arm: a hash of its config but for `KEY_FREE`, the layout fields where
     they are `comparable`'s to drop, the `KEY_ADDED_OFF` fields at their off value and the reward
     coefficients its reward does not read (`KEY_UNREAD_COEFFICIENTS`)."""
-    data = comparable(json_safe(to_dict(config)))
-    _key_reward(config, data)
+    data = _spec_config(config)
     for name in KEY_FREE:
         data["train"].pop(name, None)
     for path, off in KEY_ADDED_OFF.items():
@@ -538,15 +546,6 @@ def machine() -> Dict[str, Any]:
         pass
     return {"cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(), "python": sys.version.split()[0],
             "jax": jax.__version__, "devices": [str(d) for d in jax.devices()]}
-
-
-def _spec_config(config: Config) -> Dict[str, Any]:
-    """An arm's config as spec.json is compared: `comparable`, and the reward coefficients its
-    reward does not read at their keyed values, as `arm_key` has them (a new r3 default must not
-    refuse a saved r1 arm's spec, whose runs it cannot change)."""
-    data = comparable(json_safe(to_dict(config)))
-    _key_reward(config, data)
-    return data
 
 
 def check_spec(exp: Experiment, folder: Path) -> Dict[str, Any]:
