@@ -5,7 +5,7 @@
     python experiment.py c1-rewards --report-dir benchmarks/results/c1-rewards
     python experiment.py --spec my_experiment.json     # an experiment of your own (JSON, see below)
     python experiment.py recipe --no-train             # report what is trained already
-    python experiment.py recipe --devices 2            # each run's seeds on 2 devices (CPU: XLA host devices)
+    python experiment.py recipe --devices 1            # every run on one device (default auto: one per core)
 
 An experiment is arms (config overrides on the defaults or on a preset) x seeds, a budget and an
 evaluation protocol (`bipedjax.experiment`); the built-in ones are `bipedjax.experiments`. The
@@ -53,9 +53,11 @@ def parse_args(argv: Optional[List[str]]) -> argparse.Namespace:
                    help="also write report.md, results.json and the figures here (default: <root>/<name>)")
     p.add_argument("--no-train", action="store_true", help="only evaluate and report what is trained already")
     p.add_argument("--list", action="store_true", help="list the built-in experiments and exit")
-    p.add_argument("--devices", default="1",
+    # auto, as train.py's default: on a 2-core CPU, 4 seeds on 2 host devices train at about 2.5x
+    # the agent steps/s of the one-device program (walking.md); the layout is not in a store key
+    p.add_argument("--devices", default="auto",
                    help="devices to lay each run's seeds over, N or auto (one per physical core on a CPU host: XLA "
-                        "host devices; every GPU), where the seeds divide; default 1")
+                        "host devices; every GPU), where the seeds divide; default auto")
     args = p.parse_args(argv)
     if not args.list and (args.name is None) == (args.spec is None):
         p.error("give one built-in experiment name or --spec FILE (see --list)")

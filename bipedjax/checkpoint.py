@@ -154,6 +154,16 @@ def best_step(run_dir: Path) -> Optional[int]:
     return latest_step(Path(run_dir) / BEST)
 
 
+def commit_stamp(run_dir: Path, step: int) -> Optional[int]:
+    """When checkpoint `step` of `run_dir` (a run dir or its best/) was committed, in ns since the
+    epoch (orbax's step metadata; None where it has none): with the step, it tells a checkpoint
+    from another of the same step written by a later run in the same directory, and it survives
+    a copy of the run (a file's mtime does not)."""
+    from etils import epath
+
+    return ocp.path.step.Metadata(int(step), epath.Path(Path(run_dir).absolute() / str(int(step)))).commit_timestamp_nsecs
+
+
 def resolve(run_dir: Path, step: Optional[int] = None) -> Tuple[Path, int]:
     """(the run dir, the step to read), or a CheckpointError naming the directory and the problem."""
     run_dir = Path(run_dir)

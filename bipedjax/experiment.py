@@ -49,7 +49,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from bipedjax.checkpoint import best_step, latest_step, run_dirs
+from bipedjax.checkpoint import BEST, best_step, commit_stamp, latest_step, run_dirs
 from bipedjax.config import HOST_FIELDS, LAYOUT_FIELDS, Config, ConfigError
 from bipedjax.config_io import from_dict, replace_path, replace_paths, to_dict
 from bipedjax.eval_report import EvalError, EvalOptions, apply_overrides, evaluate_run, json_safe, write_json
@@ -430,11 +430,18 @@ def _eval_name(which: str, backend: str, protocol: Protocol, perturbation: Optio
     return name
 
 
+CHECKPOINT_STAMP = "checkpoint_commit_ns"
+"""The report.json field the runner adds: the evaluated checkpoint's `commit_stamp`."""
+
+
 def evaluate_seed(stored: StoredArm, seed: int, protocol: Protocol, programs: Dict, say) -> Dict[str, Any]:
-    """Every evaluation of one seed's checkpoints (read back when done before for the same step)."""
+    """Every evaluation of one seed's checkpoints (read back when done before for the same checkpoint:
+    its step and `commit_stamp`)."""
     run_dir = stored.seed_dirs[seed]
     evals_dir = stored.root / "evals" / f"seed{seed}"
     steps = {"best": best_step(run_dir), "latest": latest_step(run_dir)}
+    stamps = {which: None if step is None else commit_stamp(run_dir / BEST if which == "best" else run_dir, step)
+              for which, step in steps.items()}
     jobs = [(which, backend, None) for which in protocol.checkpoints for backend in protocol.backends]
     jobs += [("best", "mjx", p) for p in protocol.perturbations]
     tested_on = effective_overrides(stored.config, protocol)
@@ -448,8 +455,14 @@ def evaluate_seed(stored: StoredArm, seed: int, protocol: Protocol, programs: Di
         where = evals_dir / _eval_name(which, backend, protocol, perturbation, tested_on)
         report_path = where / "report.json"
         same = (steps[which], backend, perturbation.name if perturbation else None)
-        report = by_step.get(same) or (json.loads(report_path.read_text()) if report_path.is_file() else None)
-        if report is None or report["checkpoint_step"] != steps[which]:
+        report = by_step.get(same)
+        if report is None and report_path.is_file():
+            report = json.loads(report_path.read_text())
+            # the same step of another training of this seed (a run retrained in place) is another
+            # checkpoint: its commit stamp tells (a report from before the stamps matches on the step)
+            if report["checkpoint_step"] != steps[which] or report.get(CHECKPOINT_STAMP, stamps[which]) != stamps[which]:
+                report = None
+        if report is None:
             options = EvalOptions(step=which, episodes=protocol.episodes, backend=backend, seed=protocol.seed,
                                   overrides=tested_on + (perturbation.overrides if perturbation else ()),
                                   figures=False,
@@ -459,6 +472,8 @@ def evaluate_seed(stored: StoredArm, seed: int, protocol: Protocol, programs: Di
                 report = evaluate_run(options, run_dir, where, programs, verbose=False)
             except EvalError as err:
                 raise ExperimentError(f"evaluating {run_dir}: {err}") from None
+            report[CHECKPOINT_STAMP] = stamps[which]
+            write_json(report_path, report)
             say(f"    seed {seed} {which} ({steps[which]:,}) on {backend}"
                 + (f" under {perturbation.name}" if perturbation else "")
                 + f": {report['falls']} of {report['episodes']} fell, res4 {report['gait_counts']['res4']} "

@@ -157,6 +157,33 @@ def test_the_protocol_tests_every_arm_on_the_same_physics(tiny_run):
         _spec(protocol=Protocol(episodes=2, overrides=("randomize.nope=1",))).validate()
 
 
+@pytest.mark.e2e
+def test_an_evaluation_of_another_checkpoint_of_the_same_step_is_redone(tiny_run):
+    from bipedjax.checkpoint import commit_stamp, run_dirs
+    from bipedjax.experiment import CHECKPOINT_STAMP
+
+    exp, root, results, _ = tiny_run
+    key = arm_key(arm_config(exp, exp.arms[0]))
+    evals = root / "store" / key / "evals" / "seed0"
+    nominal, = [p / "report.json" for p in evals.iterdir() if p.name.startswith("best-mjx") and "-p" not in p.name[8:]]
+    perturbed, = [p / "report.json" for p in evals.iterdir() if p.name.startswith("best-mjx") and "-p" in p.name[8:]]
+    saved = {path: json.loads(path.read_text()) for path in (nominal, perturbed)}
+    seed_dir = next(d for d in (root / "store" / key).glob("s*/seed_0"))
+    assert saved[nominal][CHECKPOINT_STAMP] == commit_stamp(seed_dir / "best", saved[nominal]["checkpoint_step"])
+    # as if seed 0 had been trained again in place: the nominal report is of an older checkpoint of
+    # the same step; the perturbed one is of this checkpoint (its numbers marked to see it read back)
+    (nominal).write_text(json.dumps({**saved[nominal], "falls": 99, CHECKPOINT_STAMP: saved[nominal][CHECKPOINT_STAMP] - 1}))
+    perturbed.write_text(json.dumps({**saved[perturbed], "falls": 98}))
+    try:
+        again = run(exp, root, say=lambda msg: None, train=False)
+    finally:
+        perturbed.write_text(json.dumps(saved[perturbed]))
+    seed0 = again["arms"]["a"]["seeds"][0]
+    assert seed0["evaluations"]["best-mjx"] == results["arms"]["a"]["seeds"][0]["evaluations"]["best-mjx"]
+    assert json.loads(nominal.read_text())[CHECKPOINT_STAMP] == saved[nominal][CHECKPOINT_STAMP]
+    assert seed0["perturbations"]["friction x0.5"]["falls"] == 98
+
+
 def test_command_line_lists_and_refuses_in_one_line(capsys):
     import experiment
 
