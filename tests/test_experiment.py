@@ -159,14 +159,14 @@ def test_the_protocol_tests_every_arm_on_the_same_physics(tiny_run):
 
 @pytest.mark.e2e
 def test_an_evaluation_of_another_checkpoint_of_the_same_step_is_redone(tiny_run):
-    from bipedjax.checkpoint import commit_stamp, run_dirs
-    from bipedjax.experiment import CHECKPOINT_STAMP
+    from bipedjax.checkpoint import commit_stamp
+    from bipedjax.experiment import CHECKPOINT_STAMP, _eval_name
 
     exp, root, results, _ = tiny_run
     key = arm_key(arm_config(exp, exp.arms[0]))
     evals = root / "store" / key / "evals" / "seed0"
-    nominal, = [p / "report.json" for p in evals.iterdir() if p.name.startswith("best-mjx") and "-p" not in p.name[8:]]
-    perturbed, = [p / "report.json" for p in evals.iterdir() if p.name.startswith("best-mjx") and "-p" in p.name[8:]]
+    nominal = evals / _eval_name("best", "mjx", exp.protocol) / "report.json"
+    perturbed = evals / _eval_name("best", "mjx", exp.protocol, exp.protocol.perturbations[0]) / "report.json"
     saved = {path: json.loads(path.read_text()) for path in (nominal, perturbed)}
     seed_dir = next(d for d in (root / "store" / key).glob("s*/seed_0"))
     assert saved[nominal][CHECKPOINT_STAMP] == commit_stamp(seed_dir / "best", saved[nominal]["checkpoint_step"])
