@@ -443,6 +443,7 @@ class Policy:
     step: int
     run_dir: Path  # the run (its metrics.jsonl); the checkpoint itself may be in run_dir/best/
     which: str = "step"  # "best", "latest" or "step": how `step` was chosen
+    committed_ns: Optional[int] = None  # the checkpoint's `commit_stamp`
 
     def __call__(self, obs) -> jax.Array:
         return self.apply(self.params, jnp.asarray(obs, jnp.float32))
@@ -472,7 +473,8 @@ def load_policy(ckpt_dir, step: Union[int, str, None] = None) -> Tuple[Policy, C
                               f"no {config.agent.algo} learner that fits its config ({type(err).__name__}: {err})"
                               ) from err
     params = learner.policy_params(agent)
-    return Policy(params=params, apply=jax.jit(learner.policy), step=step, run_dir=run_dir, which=which), config
+    return Policy(params=params, apply=jax.jit(learner.policy), step=step, run_dir=run_dir, which=which,
+                  committed_ns=commit_stamp(where, step)), config
 
 
 def _as_structure(template, raw):

@@ -13,6 +13,8 @@ unless `plot_episode` picks one.
 
 report.json (units: m, s, rad, N m, J; non-finite numbers are written as null):
   checkpoint, checkpoint_step, checkpoint_which ("best" | "latest" | "step"),
+  checkpoint_commit_ns (when orbax committed that checkpoint: tells it from a later run's
+    checkpoint of the same step in the same directory),
   backend ("mjx" | "mujoco"), episodes, seed, param_noise,
   overrides {key: value}, reward_name, control_dt, episode_seconds,
   episode_reward {mean, median, std, min, max}    sums of the per-step reward, as the paper's
@@ -129,7 +131,7 @@ def apply_overrides(config: Config, gait_cfg: GaitConfig, items: Sequence[str]):
 
 
 def build_report(r: Rollout, gaits: List[Dict[str, Any]], torque: Dict[str, Any], *, backend: str,
-                 step: int, which: str, ckpt: Path, overrides: Dict[str, Any], config: Config, gait_cfg: GaitConfig,
+                 step: int, which: str, ckpt: Path, committed_ns: Optional[int] = None, overrides: Dict[str, Any], config: Config, gait_cfg: GaitConfig,
                  param_noise: bool, seed: int, plot_episode: int) -> Dict[str, Any]:
     """report.json: every number of the evaluation (units: m, s, rad, N m, J)."""
     s = eval_stats.episode_stats(r)
@@ -145,6 +147,7 @@ def build_report(r: Rollout, gaits: List[Dict[str, Any]], torque: Dict[str, Any]
         "checkpoint": str(ckpt),
         "checkpoint_step": int(step),
         "checkpoint_which": which,
+        "checkpoint_commit_ns": committed_ns,
         "backend": backend,
         "episodes": r.num_episodes,
         "seed": seed,
@@ -330,7 +333,7 @@ def evaluate_run(options: EvalOptions, run_dir: Path, out: Path, programs: Optio
         raise EvalError(f"--plot-episode {e} is out of range (0..{r.num_episodes - 1})")
     out.mkdir(parents=True, exist_ok=True)
     report = build_report(r, gaits, eval_stats.torque_report(r), backend=options.backend, step=step,
-                          which=policy.which, ckpt=run_dir, overrides=overrides, config=config, gait_cfg=gait_cfg,
+                          which=policy.which, ckpt=run_dir, committed_ns=policy.committed_ns, overrides=overrides, config=config, gait_cfg=gait_cfg,
                           param_noise=param_noise, seed=options.seed, plot_episode=e)
     figures, skipped = evaluation_figures(r, gaits, rewards, policy.run_dir, out, e, gait_cfg) if options.figures \
         else ([], {"all": "skipped (figures off)"})

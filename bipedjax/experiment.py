@@ -430,10 +430,6 @@ def _eval_name(which: str, backend: str, protocol: Protocol, perturbation: Optio
     return name
 
 
-CHECKPOINT_STAMP = "checkpoint_commit_ns"
-"""The report.json field the runner adds: the evaluated checkpoint's `commit_stamp`."""
-
-
 def evaluate_seed(stored: StoredArm, seed: int, protocol: Protocol, programs: Dict, say) -> Dict[str, Any]:
     """Every evaluation of one seed's checkpoints (read back when done before for the same checkpoint:
     its step and `commit_stamp`)."""
@@ -460,7 +456,7 @@ def evaluate_seed(stored: StoredArm, seed: int, protocol: Protocol, programs: Di
             report = json.loads(report_path.read_text())
             # the same step of another training of this seed (a run retrained in place) is another
             # checkpoint: its commit stamp tells (a report from before the stamps matches on the step)
-            if report["checkpoint_step"] != steps[which] or report.get(CHECKPOINT_STAMP, stamps[which]) != stamps[which]:
+            if report["checkpoint_step"] != steps[which] or report.get("checkpoint_commit_ns", stamps[which]) != stamps[which]:
                 report = None
         if report is None:
             options = EvalOptions(step=which, episodes=protocol.episodes, backend=backend, seed=protocol.seed,
@@ -472,8 +468,6 @@ def evaluate_seed(stored: StoredArm, seed: int, protocol: Protocol, programs: Di
                 report = evaluate_run(options, run_dir, where, programs, verbose=False)
             except EvalError as err:
                 raise ExperimentError(f"evaluating {run_dir}: {err}") from None
-            report[CHECKPOINT_STAMP] = stamps[which]
-            write_json(report_path, report)
             say(f"    seed {seed} {which} ({steps[which]:,}) on {backend}"
                 + (f" under {perturbation.name}" if perturbation else "")
                 + f": {report['falls']} of {report['episodes']} fell, res4 {report['gait_counts']['res4']} "

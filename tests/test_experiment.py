@@ -160,7 +160,7 @@ def test_the_protocol_tests_every_arm_on_the_same_physics(tiny_run):
 @pytest.mark.e2e
 def test_an_evaluation_of_another_checkpoint_of_the_same_step_is_redone(tiny_run):
     from bipedjax.checkpoint import commit_stamp
-    from bipedjax.experiment import CHECKPOINT_STAMP, _eval_name
+    from bipedjax.experiment import _eval_name
 
     exp, root, results, _ = tiny_run
     key = arm_key(arm_config(exp, exp.arms[0]))
@@ -169,10 +169,10 @@ def test_an_evaluation_of_another_checkpoint_of_the_same_step_is_redone(tiny_run
     perturbed = evals / _eval_name("best", "mjx", exp.protocol, exp.protocol.perturbations[0]) / "report.json"
     saved = {path: json.loads(path.read_text()) for path in (nominal, perturbed)}
     seed_dir = next(d for d in (root / "store" / key).glob("s*/seed_0"))
-    assert saved[nominal][CHECKPOINT_STAMP] == commit_stamp(seed_dir / "best", saved[nominal]["checkpoint_step"])
+    assert saved[nominal]["checkpoint_commit_ns"] == commit_stamp(seed_dir / "best", saved[nominal]["checkpoint_step"])
     # as if seed 0 had been trained again in place: the nominal report is of an older checkpoint of
     # the same step; the perturbed one is of this checkpoint (its numbers marked to see it read back)
-    (nominal).write_text(json.dumps({**saved[nominal], "falls": 99, CHECKPOINT_STAMP: saved[nominal][CHECKPOINT_STAMP] - 1}))
+    nominal.write_text(json.dumps({**saved[nominal], "falls": 99, "checkpoint_commit_ns": saved[nominal]["checkpoint_commit_ns"] - 1}))
     perturbed.write_text(json.dumps({**saved[perturbed], "falls": 98}))
     try:
         again = run(exp, root, say=lambda msg: None, train=False)
@@ -180,7 +180,7 @@ def test_an_evaluation_of_another_checkpoint_of_the_same_step_is_redone(tiny_run
         perturbed.write_text(json.dumps(saved[perturbed]))
     seed0 = again["arms"]["a"]["seeds"][0]
     assert seed0["evaluations"]["best-mjx"] == results["arms"]["a"]["seeds"][0]["evaluations"]["best-mjx"]
-    assert json.loads(nominal.read_text())[CHECKPOINT_STAMP] == saved[nominal][CHECKPOINT_STAMP]
+    assert json.loads(nominal.read_text())["checkpoint_commit_ns"] == saved[nominal]["checkpoint_commit_ns"]
     assert seed0["perturbations"]["friction x0.5"]["falls"] == 98
 
 
