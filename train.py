@@ -154,6 +154,13 @@ def parse_config(argv: List[str]):
         raise UsageError(_one_line(captured.getvalue())) from None
     if config.train.resume is not None and config.train.resume != resume:
         raise UsageError("--resume must be given as a flag value, e.g. --resume ckpt/")
+    explore, base = config.exploration, default.exploration
+    if explore.env_sigma_range and explore.sigma != base.sigma and explore.env_sigma_range == base.env_sigma_range:
+        # with mixed exploration sigma is only the reference of its decay: refused, not ignored
+        raise UsageError(f"--exploration.sigma {explore.sigma:g} changes nothing while exploration.env_sigma_range "
+                         f"{explore.env_sigma_range} gives each env its noise std (mixed exploration, the default): "
+                         "set the range (--env-sigma-range LOW HIGH), or give it no values for one sigma in every "
+                         "env (--env-sigma-range)")
     return config.validate()
 
 

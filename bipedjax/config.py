@@ -290,16 +290,18 @@ class ExplorationConfig:
     """OU mean."""
     sigma: float = 0.1
     """Noise standard deviation: OU's sigma (stationary std about sigma / sqrt(2 theta)) or the
-    Gaussian's std (MathWorks: 0.1)."""
+    Gaussian's std (MathWorks: 0.1). With `env_sigma_range` set (the default) the envs' stds are
+    that range's and sigma is only the reference its decay scales from."""
     sigma_decay: float = 0.0
     """Per agent step (per env) decay rate of sigma, as MATLAB's StandardDeviationDecayRate:
     sigma_k = max(sigma_min, sigma (1 - sigma_decay)^k). 0: constant."""
     sigma_min: float = 0.0
     """Floor of the decayed sigma."""
-    env_sigma_range: Tuple[float, ...] = ()
-    """Mixed exploration (Parallel Q-Learning, Li et al. 2023): (low, high) gives env i of N the
-    noise std low + (high - low) i / (N - 1) instead of sigma, so that a few envs explore far
-    and the rest stay near the policy (decayed as sigma is); empty: every env uses sigma."""
+    env_sigma_range: Tuple[float, ...] = (0.01, 0.3)
+    """Mixed exploration (Parallel Q-Learning, Li et al. 2023; FastTD3): (low, high) gives env i
+    of N the noise std low + (high - low) i / (N - 1) instead of sigma, so that a few envs explore
+    far and the rest stay near the policy (decayed as sigma is); empty: every env uses sigma (the
+    paper's and MathWorks' single std, `--preset paper`)."""
 
     def validate(self) -> None:
         check(self.noise in NOISE_NAMES, f"exploration.noise: unknown noise {self.noise!r}; choose one of {', '.join(NOISE_NAMES)}")

@@ -35,6 +35,7 @@ PAPER = {
     "exploration.sigma": 0.1,
     "exploration.sigma_decay": 0.0,
     "exploration.sigma_min": 0.0,
+    "exploration.env_sigma_range": (),
     "train.replay_capacity": 1_000_000,
     # The paper's proposed reward, its episodes and noise, and the example's reset.
     "reward.name": "r3",

@@ -8,6 +8,8 @@ from bipedjax.config import ExplorationConfig
 from bipedjax.noise import ActionNoise
 
 TS = 0.025
+ONE_SIGMA = dict(env_sigma_range=())
+"""One std in every env (the default spreads them over the envs: mixed exploration)."""
 
 
 def _roll(noise, x, steps, key):
@@ -19,7 +21,7 @@ def _roll(noise, x, steps, key):
 
 
 def test_ou_stationary_std_and_mean():
-    cfg = ExplorationConfig(noise="ou", theta=1.0, sigma=0.1, mu=0.2)
+    cfg = ExplorationConfig(noise="ou", theta=1.0, sigma=0.1, mu=0.2, **ONE_SIGMA)
     noise = ActionNoise(cfg, TS, 6)
     x, _ = jax.jit(lambda x, k: _roll(noise, x, 600, k))(noise.init(2048), jax.random.PRNGKey(0))
     expected = np.sqrt(0.1**2 * TS / (1 - (1 - TS) ** 2))  # exact for the discretization, ~0.0712
@@ -30,23 +32,23 @@ def test_ou_stationary_std_and_mean():
 
 
 def test_ou_mean_reversion_rate():
-    noise = ActionNoise(ExplorationConfig(noise="ou", theta=2.0, sigma=0.1), TS, 6)
+    noise = ActionNoise(ExplorationConfig(noise="ou", theta=2.0, sigma=0.1, **ONE_SIGMA), TS, 6)
     x0 = jnp.ones((4096, 6))
     x, _ = _roll(noise, x0, 20, jax.random.PRNGKey(1))
     np.testing.assert_allclose(np.mean(x), (1 - 2.0 * TS) ** 20, atol=0.003)
     # with sigma 0 the decay is exactly geometric
-    quiet = ActionNoise(ExplorationConfig(noise="ou", theta=2.0, sigma=0.0), TS, 6)
+    quiet = ActionNoise(ExplorationConfig(noise="ou", theta=2.0, sigma=0.0, **ONE_SIGMA), TS, 6)
     x, _ = _roll(quiet, x0, 20, jax.random.PRNGKey(1))
     np.testing.assert_allclose(x, (1 - 2.0 * TS) ** 20, rtol=1e-5)
 
 
 def test_ou_is_correlated_gaussian_is_not():
     key = jax.random.PRNGKey(2)
-    ou = ActionNoise(ExplorationConfig(noise="ou"), TS, 6)
+    ou = ActionNoise(ExplorationConfig(noise="ou", **ONE_SIGMA), TS, 6)
     _, eps = _roll(ou, ou.init(256), 200, key)  # (200, 256, 6)
     lag1 = np.corrcoef(np.asarray(eps[100:-1]).ravel(), np.asarray(eps[101:]).ravel())[0, 1]
     assert lag1 > 0.9  # 1 - theta Ts = 0.975
-    g = ActionNoise(ExplorationConfig(noise="gaussian", sigma=0.3), TS, 6)
+    g = ActionNoise(ExplorationConfig(noise="gaussian", sigma=0.3, **ONE_SIGMA), TS, 6)
     _, eps = _roll(g, g.init(256), 200, key)
     assert abs(np.corrcoef(np.asarray(eps[:-1]).ravel(), np.asarray(eps[1:]).ravel())[0, 1]) < 0.02
     np.testing.assert_allclose(np.std(eps), 0.3, rtol=0.02)

@@ -19,7 +19,7 @@ TINY = ["--num-envs", "2", "--chunk-iterations", "5", "--warmup-steps", "8", "--
 
 def test_flat_names_reach_the_config():
     cfg = train.parse_config(["--num-envs", "8", "--total-steps", "1000", "--ckpt-dir", "runs/x", "--seed", "3",
-                              "--reward", "r1", "--num-seeds", "2", "--noise", "gaussian", "--sigma", "0.3",
+                              "--reward", "r1", "--num-seeds", "2", "--noise", "gaussian", "--sigma", "0.3", "--env-sigma-range",
                               "--actor-lr", "1e-4", "--updates-per-step", "4", "--save-replay",
                               "--randomize.friction-std", "0.2", "--reward.k1", "2.0"])
     t = cfg.train
@@ -29,8 +29,18 @@ def test_flat_names_reach_the_config():
     assert (cfg.exploration.noise, cfg.exploration.sigma, cfg.agent.actor_lr) == ("gaussian", 0.3, 1e-4)
     assert cfg.randomize.friction_std == 0.2
     assert train.parse_config(["--reward=r2"]).reward.name == "r2"
-    dotted = train.parse_config(["--train.num-envs", "4", "--agent.tau=0.01", "--exploration.sigma", "0.2"])
+    dotted = train.parse_config(["--train.num-envs", "4", "--agent.tau=0.01", "--exploration.sigma", "0.2",
+                                 "--exploration.env-sigma-range"])
     assert (dotted.train.num_envs, dotted.agent.tau, dotted.exploration.sigma) == (4, 0.01, 0.2)
+    assert cfg.exploration.env_sigma_range == dotted.exploration.env_sigma_range == ()
+
+
+def test_a_sigma_the_mixed_exploration_would_ignore_is_refused():
+    with pytest.raises(train.UsageError, match="changes nothing while exploration.env_sigma_range"):
+        train.parse_config(["--sigma", "0.3"])
+    # with a range of its own, sigma is the reference its decay scales from; the paper's single sigma stays
+    assert train.parse_config(["--sigma", "0.3", "--env-sigma-range", "0.05", "0.5"]).exploration.sigma == 0.3
+    assert train.parse_config(["--preset", "paper", "--sigma", "0.3"]).exploration.sigma == 0.3
 
 
 def test_help_documents_options(capsys):
