@@ -4,7 +4,8 @@
   python train.py --devices 1                       # the one-device program
   python train.py --num-envs 64 --total-steps 200000 --ckpt-dir runs/a --seed 1
   python train.py --algo td3 --policy-delay 2 --target-noise 0.2 --target-noise-clip 0.5
-  python train.py --reward r1 --noise gaussian --sigma 0.2 --actor-lr 3e-4
+  python train.py --reward r1 --noise gaussian --env-sigma-range 0.05 0.4 --actor-lr 3e-4
+  python train.py --sigma 0.2 --env-sigma-range     # one OU sigma in every env (the paper's) instead of the mixed default
   python train.py --num-seeds 4                     # 4 agents in one program: ckpt/seed_<k>/
   python train.py --eval-interval 100000            # evaluate as it trains; best checkpoint in ckpt/best/
   python train.py --resume ckpt/ --total-steps 4000000   # continue a run (its saved config)

@@ -300,8 +300,9 @@ class ExplorationConfig:
     env_sigma_range: Tuple[float, ...] = (0.01, 0.3)
     """Mixed exploration (Parallel Q-Learning, Li et al. 2023; FastTD3): (low, high) gives env i
     of N the noise std low + (high - low) i / (N - 1) instead of sigma, so that a few envs explore
-    far and the rest stay near the policy (decayed as sigma is); empty: every env uses sigma (the
-    paper's and MathWorks' single std, `--preset paper`)."""
+    far and the rest stay near the policy (decayed as sigma is; with the envs split over devices,
+    `--parallel data`, each device spreads its own envs over the range); empty: every env uses
+    sigma (the paper's and MathWorks' single std, `--preset paper`)."""
 
     def validate(self) -> None:
         check(self.noise in NOISE_NAMES, f"exploration.noise: unknown noise {self.noise!r}; choose one of {', '.join(NOISE_NAMES)}")

@@ -19,7 +19,8 @@ TINY = ["--num-envs", "2", "--chunk-iterations", "5", "--warmup-steps", "8", "--
 
 def test_flat_names_reach_the_config():
     cfg = train.parse_config(["--num-envs", "8", "--total-steps", "1000", "--ckpt-dir", "runs/x", "--seed", "3",
-                              "--reward", "r1", "--num-seeds", "2", "--noise", "gaussian", "--sigma", "0.3", "--env-sigma-range",
+                              "--reward", "r1", "--num-seeds", "2", "--noise", "gaussian",
+                              "--sigma", "0.3", "--env-sigma-range",
                               "--actor-lr", "1e-4", "--updates-per-step", "4", "--save-replay",
                               "--randomize.friction-std", "0.2", "--reward.k1", "2.0"])
     t = cfg.train
@@ -41,6 +42,17 @@ def test_a_sigma_the_mixed_exploration_would_ignore_is_refused():
     # with a range of its own, sigma is the reference its decay scales from; the paper's single sigma stays
     assert train.parse_config(["--sigma", "0.3", "--env-sigma-range", "0.05", "0.5"]).exploration.sigma == 0.3
     assert train.parse_config(["--preset", "paper", "--sigma", "0.3"]).exploration.sigma == 0.3
+
+
+def test_a_config_saved_before_a_field_existed_keeps_the_behaviour_it_was_trained_with():
+    from bipedjax.config import Config
+    from bipedjax.config_io import from_dict, to_dict
+
+    saved = to_dict(Config())
+    del saved["exploration"]["env_sigma_range"], saved["agent"]["mirror_batches"]
+    old = from_dict(saved)  # one sigma in every env and plain minibatches, not today's defaults
+    assert old.exploration.env_sigma_range == () and not old.agent.mirror_batches
+    assert Config().exploration.env_sigma_range and from_dict(to_dict(Config())) == Config()
 
 
 def test_help_documents_options(capsys):
