@@ -266,3 +266,35 @@ def test_readme_lists_every_script():
     assert scripts and "sharding.py" in scripts and "shard_sps.py" not in scripts
     for name in scripts:
         assert f"| `{name}` |" in readme, name
+
+
+def test_tilted_soles_corner_spheres_agree_across_engines_and_box_feet_agree_in_a_shallow_stance():
+    """contact_tilt.py's measurement on two tilts: the corner spheres' contacts and twist response
+    are the C engine's on MJX at every depth; the box feet's at 0.3 mm (every corner within MJX's
+    1 mm skin), and at 3 mm MJX keeps fewer corners at a 0.03 rad pitch (plane_convex's skin)."""
+    import contact_tilt
+    import jax
+    import solver_sweep
+
+    from bipedjax import BipedEnv
+    from bipedjax.config import Config, EnvConfig, RandomizeConfig
+    from bipedjax.robot import load_model
+
+    config = Config(env=EnvConfig(init_joint_noise=0.0), randomize=RandomizeConfig(enabled=False))
+    box = load_model(config.env)
+    spheres = mujoco.MjModel.from_xml_string(solver_sweep.sphere_feet_xml(Path(config.env.model_path).read_text()))
+    spheres.opt.timestep, spheres.opt.iterations, spheres.opt.ls_iterations = (
+        box.opt.timestep, box.opt.iterations, box.opt.ls_iterations)
+    qpos = np.asarray(BipedEnv(config).reset(jax.random.PRNGKey(0)).pipeline_state.qpos, dtype=np.float64)
+    rows = {}
+    for feet, model in (("box", box), ("spheres", spheres)):
+        standing = contact_tilt._standing(model, qpos)
+        for depth in (0.0003, 0.003):
+            for r in contact_tilt.measure(model, standing, depth, tilts=(0.0, 0.03)):
+                rows[feet, depth, r["axis"], r["angle"]] = r
+    for (feet, depth, axis, angle), r in rows.items():
+        if feet == "spheres" or depth == 0.0003:
+            assert r["contacts_c"] == r["contacts_mjx"] > 0, (feet, depth, axis, angle)
+            assert r["yaw_acc_mjx"] == pytest.approx(r["yaw_acc_c"], rel=1e-2), (feet, depth, axis, angle)
+    deep = rows["box", 0.003, "pitch", 0.03]
+    assert deep["contacts_mjx"] < deep["contacts_c"]
