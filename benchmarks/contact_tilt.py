@@ -12,15 +12,15 @@ the robot itself: the standing pose, settled in C, tilted about the torso's x (r
 (pitch) axes and lowered until its deepest sole point is `DEPTHS` in the floor. For each tilt and
 engine it reports the contacts below the plane, and the yaw acceleration of the free robot under
 a yaw torque (`YAW_TORQUE` on the root, velocities zero: how much the contacts resist a twist).
-The same for the feet as 4 corner spheres each (`solver_sweep.sphere_feet_xml`), whose
+The same for the feet as 4 corner spheres each (`env.foot_contacts=spheres`), whose
 sphere-plane contacts are exact in both engines. Physics only: no timing, no training.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
-import sys
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence
 
@@ -29,12 +29,9 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import solver_sweep  # noqa: E402  (sphere_feet_xml)
-
-from bipedjax import BipedEnv  # noqa: E402
-from bipedjax.config import Config, EnvConfig, RandomizeConfig  # noqa: E402
-from bipedjax.robot import load_model  # noqa: E402
+from bipedjax import BipedEnv
+from bipedjax.config import Config, EnvConfig, RandomizeConfig
+from bipedjax.robot import load_model
 
 TILTS = (0.0, 0.01, 0.02, 0.03, 0.05, 0.08)
 """Tilt angles, rad."""
@@ -101,12 +98,9 @@ def main(argv: Optional[Sequence[str]] = None) -> Dict[str, object]:
     parser.add_argument("--json", help="also write the rows here")
     args = parser.parse_args(argv)
     config = Config(env=EnvConfig(init_joint_noise=0.0), randomize=RandomizeConfig(enabled=False))
-    env = BipedEnv(config)
-    box = load_model(config.env)  # the env's model: its timestep and solver settings
-    qpos = np.asarray(env.reset(jax.random.PRNGKey(0)).pipeline_state.qpos, dtype=np.float64)
-    spheres = mujoco.MjModel.from_xml_string(solver_sweep.sphere_feet_xml(Path(config.env.model_path).read_text()))
-    spheres.opt.timestep, spheres.opt.iterations, spheres.opt.ls_iterations = (
-        box.opt.timestep, box.opt.iterations, box.opt.ls_iterations)
+    qpos = np.asarray(BipedEnv(config).reset(jax.random.PRNGKey(0)).pipeline_state.qpos, dtype=np.float64)
+    box = load_model(config.env)  # the env's models: their timestep and solver settings
+    spheres = load_model(dataclasses.replace(config.env, foot_contacts="spheres"))
     result = {"yaw_torque_nm": YAW_TORQUE, "feet": {}}
     print(f"yaw torque {YAW_TORQUE:g} N m on the root, velocities zero; rows where the engines differ in bold\n")
     print("| feet | deepest point mm | tilt | rad | contacts below the plane C / MJX | yaw acceleration C / MJX (rad/s^2) |")

@@ -18,7 +18,7 @@ float32 MJX costs.
 
 Part 2, foot geometry. The same model with each box foot's box-plane contact (MJX's
 plane_convex, 4 manifold points) replaced by 4 small spheres at the sole's corners (sphere-plane
-contacts, the same friction and softness), written to a temporary file; bare mjx.step and the
+contacts, the same friction and softness: `env.foot_contacts=spheres`); bare mjx.step and the
 full env step of both, timed interleaved at the default solver settings, and the spheres'
 trajectories against the box feet's (both in converged C) as a measure of how much the change
 alters the physics.
@@ -30,9 +30,7 @@ import argparse
 import copy
 import itertools
 import os
-import re
 import sys
-import tempfile
 from typing import Dict, List, Optional, Sequence
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -44,6 +42,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 import bipedjax  # noqa: E402
+from bipedjax.robot import SOLE_SPHERE_RADIUS, corner_sphere_feet_xml  # noqa: E402
 from bipedjax.config import Config  # noqa: E402
 
 ITERATIONS = (1, 2, 4)
@@ -181,48 +180,12 @@ def sweep_solver(num_envs: int, steps: int, repeats: int, iterations: Sequence[i
 # ---------------------------------------------------------------------------------------------
 # Part 2
 # ---------------------------------------------------------------------------------------------
-def sphere_feet_xml(xml: str, radius: float = 0.003) -> str:
-    """The biped's MJCF with each foot's box-floor pair replaced by 4 corner spheres.
-
-    The box geom stays (visual and for the env's foot-size bookkeeping, no collisions); each
-    sphere touches the sole plane at a corner of the box's footprint, inset by its radius.
-    """
-    m = mujoco.MjModel.from_xml_string(xml)
-    gid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "right_foot")
-    hx, hy, hz = m.geom_size[gid]
-    cz = m.geom_pos[gid][2]
-    sole = cz - hz
-    pairs = re.findall(r'<pair name="(\w+)_foot_floor"[^>]*/>', xml)
-    if sorted(pairs) != ["left", "right"]:
-        raise ValueError(f"expected right/left foot-floor pairs in the model, found {pairs}")
-    spheres = {}
-    for side in ("right", "left"):
-        geoms = []
-        for i, (sx, sy) in enumerate(itertools.product((-1, 1), (-1, 1))):
-            pos = f"{sx * (hx - radius):.6g} {sy * (hy - radius):.6g} {sole + radius:.6g}"
-            geoms.append(f'<geom name="{side}_sole{i}" type="sphere" size="{radius}" pos="{pos}" mass="0" '
-                         f'contype="0" conaffinity="0" group="3"/>')
-        spheres[side] = geoms
-        xml = re.sub(rf'(<geom name="{side}_foot"[^>]*/>)', lambda mt: mt.group(1) + "".join(geoms), xml, count=1)
-    for side in ("right", "left"):
-        pair = re.search(rf'<pair name="{side}_foot_floor"([^>]*)/>', xml)
-        attrs = re.sub(r'\s(name|geom1|geom2)="[^"]*"', "", pair.group(1))
-        new = "".join(f'<pair name="{side}_sole{i}_floor" geom1="floor" geom2="{side}_sole{i}"{attrs}/>'
-                      for i in range(4))
-        xml = xml.replace(pair.group(0), new)
-    return xml
+sphere_feet_xml = corner_sphere_feet_xml  # the library's (env.foot_contacts=spheres), kept under this name
 
 
-def compare_sphere_feet(num_envs: int, steps: int, repeats: int, seed: int = 0,
-                        path: Optional[str] = None) -> Dict[str, object]:
+def compare_sphere_feet(num_envs: int, steps: int, repeats: int, seed: int = 0) -> Dict[str, object]:
     box = bipedjax.BipedEnv(common.bench_config())
-    with open(box.config.env.model_path) as f:
-        xml = f.read()
-    path = path or os.path.join(tempfile.gettempdir(), "bipedjax_sphere_feet.xml")
-    # mesh/texture paths are none here, so the file can live anywhere
-    with open(path, "w") as f:
-        f.write(sphere_feet_xml(xml))
-    sphere = bipedjax.BipedEnv(common.bench_config({"env.model_path": path}))
+    sphere = bipedjax.BipedEnv(common.bench_config({"env.foot_contacts": "spheres"}))
     substeps = box.config.env.substeps
     actions = env_sps.random_actions(num_envs, steps, seed + 1)
     programs, args = {}, {}
@@ -246,7 +209,7 @@ def compare_sphere_feet(num_envs: int, steps: int, repeats: int, seed: int = 0,
     mjx_box = np.asarray(programs["box_bare"](*args["box_bare"]).qpos, np.float64)
     rest = standing_rest_height(box.task.mj_model, qpos0[0]), standing_rest_height(sphere.task.mj_model, qpos0[0])
     return {
-        "num_envs": num_envs, "model_path": path, "sphere_radius": 0.003,
+        "num_envs": num_envs, "foot_contacts": "spheres", "sphere_radius": SOLE_SPHERE_RADIUS,
         "contacts": {"box": int(box.task.mj_model.npair) * 4, "spheres": int(sphere.task.mj_model.npair)},
         **{f"{k}_physics_sps": v for k, v in sps.items()},
         "bare_speedup": sps["spheres_bare"] / sps["box_bare"],

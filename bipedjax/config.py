@@ -31,6 +31,10 @@ RewardName = Literal[tuple(REWARD_TABLES)]  # the names of bipedjax.rewards.REWA
 REWARD_NAMES = get_args(RewardName)
 
 
+FootContacts = Literal["box", "spheres"]
+FOOT_CONTACTS = get_args(FootContacts)
+
+
 @dataclass(frozen=True)
 class EnvConfig:
     """The robot, its physics and the episode."""
@@ -38,6 +42,13 @@ class EnvConfig:
     model_path: str = DEFAULT_MODEL_PATH
     """MJCF file of the biped (6 motors in the action order right ankle, knee, hip, left ankle,
     knee, hip)."""
+    foot_contacts: FootContacts = "box"
+    """How the soles touch the floor. box: each foot's box collides with the floor (the model's
+    own pairs); spheres: 4 spheres of 3 mm at each sole's corners instead (same friction and
+    softness; the boxes stay for the masses, the measures and the video). MJX's box-plane keeps
+    only the corners within 1 mm of the deepest, so a tilted sole pressed in at a touchdown is
+    held by fewer corners on MJX than in the C engine; sphere-plane contacts are exact in both
+    (benchmarks/results/contact_tilt.md)."""
     physics_dt: float = 0.005
     """Physics time step in seconds (overrides the XML's). 5 ms is stable with implicitfast."""
     control_dt: float = 0.025
@@ -101,6 +112,8 @@ class EnvConfig:
 
     def validate(self) -> None:
         check(Path(self.model_path).is_file(), f"env.model_path: no model file at {self.model_path}")
+        check(self.foot_contacts in FOOT_CONTACTS,
+              f"env.foot_contacts: unknown {self.foot_contacts!r}; choose one of {', '.join(FOOT_CONTACTS)}")
         for name in ("physics_dt", "control_dt", "episode_seconds", "init_hip_height", "fall_height",
                      "max_lateral", "max_roll", "max_pitch", "max_yaw", "max_qvel"):
             positive(f"env.{name}", getattr(self, name))
@@ -448,6 +461,10 @@ class Config:
             if hasattr(part, "validate"):
                 part.validate()
         check_learner_config(self)
+        # the foot-size noise scales the foot boxes, not the corner spheres that would touch the floor
+        check(not (self.env.foot_contacts == "spheres" and self.randomize.enabled and self.randomize.foot_size),
+              "randomize.foot_size does not move env.foot_contacts=spheres' corner spheres; "
+              "use env.foot_contacts=box with foot-size noise")
         if self.train.devices != "auto":  # auto is counted when the program is built
             devices.check_divisible(self, self.train.devices)
         return self

@@ -272,19 +272,17 @@ def test_tilted_soles_corner_spheres_agree_across_engines_and_box_feet_agree_in_
     """contact_tilt.py's measurement on two tilts: the corner spheres' contacts and twist response
     are the C engine's on MJX at every depth; the box feet's at 0.3 mm (every corner within MJX's
     1 mm skin), and at 3 mm MJX keeps fewer corners at a 0.03 rad pitch (plane_convex's skin)."""
+    import dataclasses
+
     import contact_tilt
     import jax
-    import solver_sweep
 
     from bipedjax import BipedEnv
     from bipedjax.config import Config, EnvConfig, RandomizeConfig
     from bipedjax.robot import load_model
 
     config = Config(env=EnvConfig(init_joint_noise=0.0), randomize=RandomizeConfig(enabled=False))
-    box = load_model(config.env)
-    spheres = mujoco.MjModel.from_xml_string(solver_sweep.sphere_feet_xml(Path(config.env.model_path).read_text()))
-    spheres.opt.timestep, spheres.opt.iterations, spheres.opt.ls_iterations = (
-        box.opt.timestep, box.opt.iterations, box.opt.ls_iterations)
+    box, spheres = load_model(config.env), load_model(dataclasses.replace(config.env, foot_contacts="spheres"))
     qpos = np.asarray(BipedEnv(config).reset(jax.random.PRNGKey(0)).pipeline_state.qpos, dtype=np.float64)
     rows = {}
     for feet, model in (("box", box), ("spheres", spheres)):

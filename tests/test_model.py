@@ -1,5 +1,7 @@
 """The MJCF model: structure as the MathWorks robot, and stable under random torques (MuJoCo C)."""
 
+import dataclasses
+
 import mujoco
 import numpy as np
 import pytest
@@ -68,3 +70,41 @@ def test_random_torque_episodes_stay_finite_and_bounded(model):
             assert np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))
             max_speed = max(max_speed, np.abs(data.qvel).max())
     assert max_speed < cfg.max_qvel
+
+
+def test_corner_sphere_feet_stand_like_the_box_feet_and_train_on_the_env():
+    """env.foot_contacts=spheres: 4 sphere pairs per sole with the box pairs' friction and
+    softness, the same masses; the robot settles on them at the box feet's height; the MJX env
+    steps with them under parameter noise; foot-size noise, which would not move them, is refused."""
+    import jax
+
+    from bipedjax.checks import ConfigError
+
+    box = load_model(Config().env)
+    cfg = Config(env=EnvConfig(foot_contacts="spheres"))
+    spheres = load_model(cfg.env)
+    assert spheres.npair == 8 and spheres.nq == box.nq
+    np.testing.assert_allclose(spheres.body_mass, box.body_mass)
+    np.testing.assert_array_equal(spheres.pair_solref, np.repeat(box.pair_solref, 4, axis=0))
+
+    heights = []
+    for m, feet in ((box, "box"), (spheres, "spheres")):
+        data = mujoco.MjData(m)
+        env = BipedEnv(Config(env=EnvConfig(init_joint_noise=0.0, foot_contacts=feet)))
+        data.qpos[:] = np.asarray(env.reset(jax.random.PRNGKey(0)).pipeline_state.qpos)
+        mujoco.mj_step(m, data, nstep=100)
+        heights.append(data.qpos[2])
+        assert data.ncon == 8
+    assert heights[1] == pytest.approx(heights[0], abs=1e-4)
+
+    env = BipedEnv(cfg.validate())
+    state = jax.jit(env.reset)(jax.random.PRNGKey(1))
+    step = jax.jit(env.step)
+    for _ in range(5):
+        state = step(state, np.zeros(6, np.float32))
+    assert np.isfinite(float(state.reward)) and np.all(np.isfinite(np.asarray(state.obs)))
+    with pytest.raises(ConfigError, match="randomize.foot_size does not move"):
+        Config(env=EnvConfig(foot_contacts="spheres"),
+               randomize=dataclasses.replace(Config().randomize, foot_size=True)).validate()
+    with pytest.raises(ConfigError, match="env.foot_contacts: unknown 'points'"):
+        EnvConfig(foot_contacts="points").validate()
