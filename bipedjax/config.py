@@ -461,10 +461,6 @@ class Config:
             if hasattr(part, "validate"):
                 part.validate()
         check_learner_config(self)
-        # the foot-size noise scales the foot boxes, not the corner spheres that would touch the floor
-        check(not (self.env.foot_contacts == "spheres" and self.randomize.enabled and self.randomize.foot_size),
-              "randomize.foot_size does not move env.foot_contacts=spheres' corner spheres; "
-              "use env.foot_contacts=box with foot-size noise")
         if self.train.devices != "auto":  # auto is counted when the program is built
             devices.check_divisible(self, self.train.devices)
         return self

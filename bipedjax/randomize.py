@@ -128,6 +128,10 @@ def model_fields(nominal: Nominal, p: PhysicsParams) -> Dict[str, jax.Array]:
     s = p.foot_size
     geom_size = geom_size.at[n.foot_geoms].multiply(s)
     geom_pos = geom_pos.at[n.foot_geoms].multiply(s)
+    if n.sole_geoms.size:  # corner spheres: each sphere's bottom stays at the scaled sole's corner
+        sole_pos, radius = n.geom_pos[n.sole_geoms], n.geom_size[n.sole_geoms, 0]
+        inset = np.stack([-radius * np.sign(sole_pos[:, 0]), -radius * np.sign(sole_pos[:, 1]), radius], -1)
+        geom_pos = geom_pos.at[n.sole_geoms].set(s * (sole_pos - inset) + inset)
     body_ipos = body_ipos.at[n.foot_bodies].multiply(s)
     body_mass = body_mass.at[n.foot_bodies].multiply(s**3)
     body_inertia = body_inertia.at[n.foot_bodies].multiply(s**5)

@@ -123,6 +123,7 @@ class Nominal(NamedTuple):
     thigh_geoms: np.ndarray
     shank_geoms: np.ndarray
     foot_geoms: np.ndarray
+    sole_geoms: np.ndarray  # the corner spheres of env.foot_contacts=spheres (none for box feet)
     body_pos: np.ndarray  # (nbody, 3)
     body_ipos: np.ndarray
     body_mass: np.ndarray
@@ -150,6 +151,7 @@ def nominal_from_model(m: mujoco.MjModel) -> Nominal:
         thigh_geoms=np.array([geom(f"{s}_thigh") for s in sides]),
         shank_geoms=np.array([geom(f"{s}_shank") for s in sides]),
         foot_geoms=np.array([geom(f"{s}_foot") for s in sides]),
+        sole_geoms=np.array([g for s in sides for i in range(4) if (g := geom(f"{s}_sole{i}")) >= 0], dtype=int),
         body_pos=m.body_pos.copy(),
         body_ipos=m.body_ipos.copy(),
         body_mass=m.body_mass.copy(),

@@ -103,8 +103,19 @@ def test_corner_sphere_feet_stand_like_the_box_feet_and_train_on_the_env():
     for _ in range(5):
         state = step(state, np.zeros(6, np.float32))
     assert np.isfinite(float(state.reward)) and np.all(np.isfinite(np.asarray(state.obs)))
-    with pytest.raises(ConfigError, match="randomize.foot_size does not move"):
-        Config(env=EnvConfig(foot_contacts="spheres"),
-               randomize=dataclasses.replace(Config().randomize, foot_size=True)).validate()
+    # foot-size noise moves the spheres with the box: each sphere's bottom at the scaled sole's corner
+    from bipedjax.randomize import PhysicsParams, model_fields
+    from bipedjax.robot import nominal_from_model
+
+    nominal = nominal_from_model(spheres)
+    assert nominal.sole_geoms.size == 8 and nominal_from_model(box).sole_geoms.size == 0
+    ones = {f.name: np.float32(1.0) for f in dataclasses.fields(PhysicsParams)}
+    fields = model_fields(nominal, PhysicsParams(**{**ones, "foot_size": np.float32(1.2)}))
+    foot, r = nominal.foot_geoms[0], spheres.geom_size[nominal.sole_geoms[0], 0]
+    half, centre = np.asarray(fields["geom_size"])[foot], np.asarray(fields["geom_pos"])[foot]
+    for g in nominal.sole_geoms[:4]:
+        pos = np.asarray(fields["geom_pos"])[g]
+        np.testing.assert_allclose(np.abs(pos[:2]) + r, half[:2], rtol=1e-6)  # inset by r from the corner
+        assert pos[2] - r == pytest.approx(centre[2] - half[2], abs=1e-7)  # its bottom on the sole
     with pytest.raises(ConfigError, match="env.foot_contacts: unknown 'points'"):
         EnvConfig(foot_contacts="points").validate()
