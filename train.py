@@ -156,8 +156,9 @@ def parse_config(argv: List[str]):
     if config.train.resume is not None and config.train.resume != resume:
         raise UsageError("--resume must be given as a flag value, e.g. --resume ckpt/")
     explore, base = config.exploration, default.exploration
-    if explore.env_sigma_range and explore.sigma != base.sigma and explore.env_sigma_range == base.env_sigma_range:
-        # with mixed exploration sigma is only the reference of its decay: refused, not ignored
+    if (explore.env_sigma_range and explore.sigma != base.sigma and explore.env_sigma_range == base.env_sigma_range
+            and explore.sigma_min == 0.0):
+        # with mixed exploration and no floor sigma cancels out of every env's std: refused, not ignored
         raise UsageError(f"--exploration.sigma {explore.sigma:g} changes nothing while exploration.env_sigma_range "
                          f"{explore.env_sigma_range} gives each env its noise std (mixed exploration, the default): "
                          "set the range (--env-sigma-range LOW HIGH), or give it no values for one sigma in every "

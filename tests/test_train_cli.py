@@ -42,6 +42,8 @@ def test_a_sigma_the_mixed_exploration_would_ignore_is_refused():
     # with a range of its own, sigma is the reference its decay scales from; the paper's single sigma stays
     assert train.parse_config(["--sigma", "0.3", "--env-sigma-range", "0.05", "0.5"]).exploration.sigma == 0.3
     assert train.parse_config(["--preset", "paper", "--sigma", "0.3"]).exploration.sigma == 0.3
+    # with a floor, sigma sets the floor's ratio to it, so it is taken
+    assert train.parse_config(["--sigma", "0.3", "--sigma-decay", "1e-6", "--sigma-min", "0.05"]).exploration.sigma == 0.3
 
 
 def test_a_config_saved_before_a_field_existed_keeps_the_behaviour_it_was_trained_with():
