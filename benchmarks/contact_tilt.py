@@ -22,7 +22,7 @@ import argparse
 import dataclasses
 import json
 from pathlib import Path
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import jax
 import mujoco
@@ -87,25 +87,32 @@ def measure(model: mujoco.MjModel, qpos: np.ndarray, depth: float,
             mujoco.mj_forward(model, data)
             c_contacts = int(np.sum(data.contact.dist[:data.ncon] < 0))
             dx = forward(mx, mjx.put_data(model, data))
-            dist = np.asarray(dx._impl.contact.dist if hasattr(dx, "_impl") else dx.contact.dist)
-            rows.append({"depth_mm": depth * 1e3, "axis": name, "angle": angle, "contacts_c": c_contacts, "contacts_mjx": int(np.sum(dist < 0)),
-                         "yaw_acc_c": float(data.qacc[5]), "yaw_acc_mjx": float(np.asarray(dx.qacc)[5])})
+            dist = np.asarray(dx._impl.contact.dist)  # MJX's contacts live in the JAX implementation's data
+            rows.append({"depth_mm": depth * 1e3, "axis": name, "angle": angle, "contacts_c": c_contacts,
+                         "contacts_mjx": int(np.sum(dist < 0)), "yaw_acc_c": float(data.qacc[5]),
+                         "yaw_acc_mjx": float(np.asarray(dx.qacc)[5])})
     return rows
+
+
+def standing_models() -> Tuple[np.ndarray, Dict[str, mujoco.MjModel]]:
+    """The env's nominal reset pose and its model with box feet and with corner spheres (the env's
+    timestep and solver settings)."""
+    config = Config(env=EnvConfig(init_joint_noise=0.0), randomize=RandomizeConfig(enabled=False))
+    qpos = np.asarray(BipedEnv(config).reset(jax.random.PRNGKey(0)).pipeline_state.qpos, dtype=np.float64)
+    return qpos, {"box": load_model(config.env),
+                  "4 corner spheres": load_model(dataclasses.replace(config.env, foot_contacts="spheres"))}
 
 
 def main(argv: Optional[Sequence[str]] = None) -> Dict[str, object]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", help="also write the rows here")
     args = parser.parse_args(argv)
-    config = Config(env=EnvConfig(init_joint_noise=0.0), randomize=RandomizeConfig(enabled=False))
-    qpos = np.asarray(BipedEnv(config).reset(jax.random.PRNGKey(0)).pipeline_state.qpos, dtype=np.float64)
-    box = load_model(config.env)  # the env's models: their timestep and solver settings
-    spheres = load_model(dataclasses.replace(config.env, foot_contacts="spheres"))
+    qpos, models = standing_models()
     result = {"yaw_torque_nm": YAW_TORQUE, "feet": {}}
     print(f"yaw torque {YAW_TORQUE:g} N m on the root, velocities zero; rows where the engines differ in bold\n")
     print("| feet | deepest point mm | tilt | rad | contacts below the plane C / MJX | yaw acceleration C / MJX (rad/s^2) |")
     print("|---|---:|---|---:|---:|---:|")
-    for feet, model in (("box", box), ("4 corner spheres", spheres)):
+    for feet, model in models.items():
         standing = _standing(model, qpos)
         rows = [r for depth in DEPTHS for r in measure(model, standing, depth)]
         result["feet"][feet] = rows

@@ -42,7 +42,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 import bipedjax  # noqa: E402
-from bipedjax.robot import SOLE_SPHERE_RADIUS, corner_sphere_feet_xml  # noqa: E402
+from bipedjax.robot import SOLE_SPHERE_RADIUS  # noqa: E402
 from bipedjax.config import Config  # noqa: E402
 
 ITERATIONS = (1, 2, 4)
@@ -180,9 +180,6 @@ def sweep_solver(num_envs: int, steps: int, repeats: int, iterations: Sequence[i
 # ---------------------------------------------------------------------------------------------
 # Part 2
 # ---------------------------------------------------------------------------------------------
-sphere_feet_xml = corner_sphere_feet_xml  # the library's (env.foot_contacts=spheres), kept under this name
-
-
 def compare_sphere_feet(num_envs: int, steps: int, repeats: int, seed: int = 0) -> Dict[str, object]:
     box = bipedjax.BipedEnv(common.bench_config())
     sphere = bipedjax.BipedEnv(common.bench_config({"env.foot_contacts": "spheres"}))

@@ -172,11 +172,11 @@ def test_run_quick_writes_every_part_to_json_table_and_plots(tmp_path):
 
 
 def test_sphere_feet_model_puts_four_spheres_on_each_sole():
-    import solver_sweep
+    from bipedjax.robot import corner_sphere_feet_xml
 
     xml = (REPO / "models" / "biped.xml").read_text()
     box = mujoco.MjModel.from_xml_string(xml)
-    spheres = mujoco.MjModel.from_xml_string(solver_sweep.sphere_feet_xml(xml, radius=0.003))
+    spheres = mujoco.MjModel.from_xml_string(corner_sphere_feet_xml(xml, radius=0.003))
     assert box.npair == 2 and spheres.npair == 8
     np.testing.assert_allclose(spheres.body_mass, box.body_mass)  # the spheres weigh nothing
     np.testing.assert_array_equal(spheres.pair_solref, np.repeat(box.pair_solref, 4, axis=0))
@@ -272,26 +272,17 @@ def test_tilted_soles_corner_spheres_agree_across_engines_and_box_feet_agree_in_
     """contact_tilt.py's measurement on two tilts: the corner spheres' contacts and twist response
     are the C engine's on MJX at every depth; the box feet's at 0.3 mm (every corner within MJX's
     1 mm skin), and at 3 mm MJX keeps fewer corners at a 0.03 rad pitch (plane_convex's skin)."""
-    import dataclasses
-
     import contact_tilt
-    import jax
 
-    from bipedjax import BipedEnv
-    from bipedjax.config import Config, EnvConfig, RandomizeConfig
-    from bipedjax.robot import load_model
-
-    config = Config(env=EnvConfig(init_joint_noise=0.0), randomize=RandomizeConfig(enabled=False))
-    box, spheres = load_model(config.env), load_model(dataclasses.replace(config.env, foot_contacts="spheres"))
-    qpos = np.asarray(BipedEnv(config).reset(jax.random.PRNGKey(0)).pipeline_state.qpos, dtype=np.float64)
+    qpos, models = contact_tilt.standing_models()
     rows = {}
-    for feet, model in (("box", box), ("spheres", spheres)):
+    for feet, model in models.items():
         standing = contact_tilt._standing(model, qpos)
         for depth in (0.0003, 0.003):
             for r in contact_tilt.measure(model, standing, depth, tilts=(0.0, 0.03)):
                 rows[feet, depth, r["axis"], r["angle"]] = r
     for (feet, depth, axis, angle), r in rows.items():
-        if feet == "spheres" or depth == 0.0003:
+        if feet == "4 corner spheres" or depth == 0.0003:
             assert r["contacts_c"] == r["contacts_mjx"] > 0, (feet, depth, axis, angle)
             assert r["yaw_acc_mjx"] == pytest.approx(r["yaw_acc_c"], rel=1e-2), (feet, depth, axis, angle)
     deep = rows["box", 0.003, "pitch", 0.03]

@@ -75,7 +75,7 @@ def test_random_torque_episodes_stay_finite_and_bounded(model):
 def test_corner_sphere_feet_stand_like_the_box_feet_and_train_on_the_env():
     """env.foot_contacts=spheres: 4 sphere pairs per sole with the box pairs' friction and
     softness, the same masses; the robot settles on them at the box feet's height; the MJX env
-    steps with them under parameter noise; foot-size noise, which would not move them, is refused."""
+    steps with them under parameter noise; foot-size noise moves them with the box; an unknown kind is refused."""
     import jax
 
     from bipedjax.checks import ConfigError
