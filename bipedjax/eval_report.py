@@ -21,6 +21,8 @@ report.json (units: m, s, rad, N m, J; non-finite numbers are written as null):
   episode_length {mean, min, max (steps), mean_seconds, full (steps of Tf)}
   falls, fall_rate                                  terminations before Tf (falls, strays, tips,
                                                     blow-ups); nonfinite_episodes: the blow-ups
+  fall_causes {height, lateral, roll, pitch, yaw, blow_up, unknown}: episodes whose last state
+              breaks each termination condition (bipedjax.eval_stats.fall_causes)
   forward_distance_mean, forward_distance_std, forward_speed_mean (distance / duration),
   lateral_drift_mean (|y_end - y_start|), lateral_deviation_max_mean (max |y - y_start|),
   abs_roll_mean, abs_pitch_mean, abs_yaw_mean, torso_height_mean
@@ -31,7 +33,8 @@ report.json (units: m, s, rad, N m, J; non-finite numbers are written as null):
   torque {joints {right_ankle ...: {rms, peak}}, legs {right, left: {rms, peak, torque_energy,
           torque_energy_per_second, mechanical_work, mechanical_power_mean}}, cost_of_transport
           (null when no episode moved forward 5 cm), units, definitions}
-  per_episode [{episode, class, reason, reward, length, seconds, fell, forward_distance,
+  per_episode [{episode, class, reason, reward, length, seconds, fell, fall_cause [conditions],
+               forward_distance,
                 forward_speed, lateral_drift, params (physics factors), features (gait rule)}]
   plot_episode, figures, figures_skipped, video, video_note, rollout_seconds, wall_seconds,
   config (the evaluated Config)
@@ -135,12 +138,14 @@ def build_report(r: Rollout, gaits: List[Dict[str, Any]], torque: Dict[str, Any]
                  param_noise: bool, seed: int, plot_episode: int) -> Dict[str, Any]:
     """report.json: every number of the evaluation (units: m, s, rad, N m, J)."""
     s = eval_stats.episode_stats(r)
+    causes = eval_stats.fall_causes(r, config.env)
     labels = [g["class"] for g in gaits]
     per_episode = []
     for e in range(r.num_episodes):
         per_episode.append({
             "episode": e, "class": labels[e], "reason": gaits[e]["reason"], "reward": s["reward"][e],
             "length": int(s["length"][e]), "seconds": s["seconds"][e], "fell": bool(s["fell"][e]),
+            "fall_cause": causes[e],
             "forward_distance": s["forward_distance"][e], "forward_speed": s["forward_speed"][e],
             "lateral_drift": s["lateral_drift"][e], "params": r.params[e], "features": gaits[e]["features"]})
     return {
@@ -163,6 +168,7 @@ def build_report(r: Rollout, gaits: List[Dict[str, Any]], torque: Dict[str, Any]
         "falls": int(s["fell"].sum()),
         "fall_rate": float(s["fell"].mean()),
         "nonfinite_episodes": int(s["nonfinite"].sum()),
+        "fall_causes": eval_stats.fall_cause_counts(causes),
         "forward_distance_mean": float(s["forward_distance"].mean()),
         "forward_distance_std": float(s["forward_distance"].std()),
         "forward_speed_mean": float(s["forward_speed"].mean()),
@@ -236,7 +242,7 @@ def print_table(rep: Dict[str, Any]) -> None:
         ("episode reward", f"mean {er['mean']:.2f}  median {er['median']:.2f}  std {er['std']:.2f}  "
                            f"min {er['min']:.2f}  max {er['max']:.2f}"),
         ("episode length", f"mean {rep['episode_length']['mean_seconds']:.2f} s, "
-                           f"falls {rep['falls']} of {rep['episodes']}"),
+                           f"falls {rep['falls']} of {rep['episodes']}" + _causes_text(rep["fall_causes"])),
         ("forward", f"distance {rep['forward_distance_mean']:.3f} m, speed {rep['forward_speed_mean']:.3f} m/s"),
         ("lateral drift", f"{rep['lateral_drift_mean']:.3f} m "
                           f"(max deviation {rep['lateral_deviation_max_mean']:.3f} m)"),
@@ -253,6 +259,11 @@ def print_table(rep: Dict[str, Any]) -> None:
     width = max(len(k) for k, _ in rows)
     for k, v in rows:
         print(f"  {k:<{width}}  {v}")
+
+
+def _causes_text(counts: Dict[str, int]) -> str:
+    held = [f"{name} {n}" for name, n in counts.items() if n]
+    return f" (ended by: {', '.join(held)})" if held else ""
 
 
 def _kinematics_line(k: Dict[str, Any]) -> str:

@@ -403,6 +403,9 @@ def summary(report: Dict[str, Any]) -> Dict[str, Any]:
         "torque_rms": float(np.mean([legs[side]["rms"] for side in ("right", "left")])),
         "cost_of_transport": report["torque"]["cost_of_transport"],
         "nonfinite_episodes": report.get("nonfinite_episodes", 0),
+        # reports from before the fall causes were recorded have none (None, not zeros)
+        **{f"{cause}_fall_share": (report["fall_causes"][cause] / episodes if "fall_causes" in report else None)
+           for cause in ("pitch", "yaw")},
         **{f"walk_{k}": v for k, v in report.get("gait_kinematics", {}).items() if k != "episodes"},
     }
 

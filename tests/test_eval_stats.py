@@ -73,3 +73,17 @@ def test_running_average_and_log(tmp_path):
     assert rec["episode_reward"].tolist() == [2.0, 4.0]
     assert rec["q0"].tolist() == [1.0, 1.5]
     assert rec["average_reward"].tolist() == [2.0, 3.0]
+
+
+def test_fall_causes_name_the_broken_condition():
+    from bipedjax.config import EnvConfig
+    env_cfg = EnvConfig()
+    r = _rollout(episodes=4)
+    r.terminated[2, 19] = r.terminated[3, 4] = True
+    yaw = env_cfg.max_yaw + 0.1  # episode 1 ends turned past the yaw limit
+    r.qpos[1, 10, 3:7] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
+    r.qpos[2, 20, 2] = env_cfg.fall_height / 2  # episode 2 ends with the torso down
+    causes = eval_stats.fall_causes(r, env_cfg)  # episode 3 ends upright: no condition holds
+    assert causes == [[], ["yaw"], ["height"], ["unknown"]]
+    counts = eval_stats.fall_cause_counts(causes)
+    assert counts == {"height": 1, "lateral": 0, "roll": 0, "pitch": 0, "yaw": 1, "blow_up": 0, "unknown": 1}

@@ -91,6 +91,11 @@ def _check_report(rep, backend, episodes):
         assert {"rms", "peak", "torque_energy", "mechanical_work"} <= set(leg)
     assert rep["checkpoint_step"] == 160
     assert 0 <= rep["falls"] <= episodes
+    # every fall is put down to a termination condition held at its last recorded state
+    ended = [ep["fall_cause"] for ep in rep["per_episode"]]
+    assert [bool(c) for c in ended] == [ep["fell"] for ep in rep["per_episode"]]
+    assert not any("unknown" in c for c in ended)
+    assert set(rep["fall_causes"]) == {"height", "lateral", "roll", "pitch", "yaw", "blow_up", "unknown"}
 
 
 def test_mjx_evaluation_writes_the_report_and_every_figure(run_dir, mjx_report):

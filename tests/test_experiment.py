@@ -79,6 +79,7 @@ def test_results_hold_every_seed_and_its_evaluations(tiny_run):
             assert set(s["evaluations"]) == {"best-mjx", "best-mujoco", "latest-mjx", "latest-mujoco"}
             for e in s["evaluations"].values():
                 assert e["episodes"] == 2 and 0.0 <= e["up_rate"] <= 1.0
+                assert 0.0 <= e["pitch_fall_share"] + e["yaw_fall_share"] <= 2 * (1.0 - e["up_rate"])
             assert s["evaluations"]["latest-mjx"]["step"] == 30
             assert s["perturbations"]["friction x0.5"]["episodes"] == 2
             assert [e["step"] for e in s["eval"]] == [10, 20, 30] and s["train"]
