@@ -23,6 +23,7 @@ import numpy as np
 
 from bipedjax.robot import euler_zyx as euler_one
 from bipedjax.rollout import Rollout
+from bipedjax.task import termination_conditions
 
 GRAVITY = 9.80665
 SIDES = ("right", "left")  # the order of the feet and legs in every (..., 2) array
@@ -75,23 +76,24 @@ def episode_stats(r: Rollout) -> Dict[str, np.ndarray]:
 
 
 FALL_CAUSES = ("height", "lateral", "roll", "pitch", "yaw", "blow_up")
-"""The env's termination conditions (`bipedjax.task.is_terminated`, `is_blown_up`), in the order
-`fall_causes` reports them."""
+"""The env's termination conditions (`bipedjax.task.termination_conditions`) and a blow-up, in
+the order `fall_causes` reports them."""
 
 
 def fall_causes(r: Rollout, env_cfg) -> List[List[str]]:
     """For each episode, which termination conditions hold at its last state ([] for an episode
-    that ran to Tf): the torso below fall_height, |y| past max_lateral, |roll|, |pitch| or |yaw|
-    past their limits, or a blow-up (non-finite physics). Tells a tip-over from a heading that
-    ran away, which the fall count alone does not."""
+    that ran to Tf, ["unknown"] for a fall where none holds): `bipedjax.task`'s conditions, or a
+    blow-up (non-finite physics). Tells a tip-over from a heading that ran away, which the fall
+    count alone does not."""
     e = np.arange(r.num_episodes)
     last = r.qpos[e, np.clip(r.length, 0, r.qpos.shape[1] - 1)]  # (E, nq) the state that ended it
-    yaw, pitch, roll = np.moveaxis(euler_zyx(last[:, 3:7]), -1, 0)
-    held = {"height": last[:, 2] < env_cfg.fall_height, "lateral": np.abs(last[:, 1]) > env_cfg.max_lateral,
-            "roll": np.abs(roll) > env_cfg.max_roll, "pitch": np.abs(pitch) > env_cfg.max_pitch,
-            "yaw": np.abs(yaw) > env_cfg.max_yaw, "blow_up": (r.nonfinite & r.mask).any(1)}
-    causes = [[c for c in FALL_CAUSES if held[c][i]] if r.fell[i] else [] for i in range(r.num_episodes)]
-    return [c or ["unknown"] if r.fell[i] else c for i, c in enumerate(causes)]
+    held = {name: np.asarray(v) for name, v in termination_conditions(last.T, env_cfg).items()}
+    held["blow_up"] = (r.nonfinite & r.mask).any(1)
+    causes = []
+    for i in range(r.num_episodes):
+        ended_by = [c for c in FALL_CAUSES if held[c][i]] if r.fell[i] else []
+        causes.append(ended_by or (["unknown"] if r.fell[i] else []))
+    return causes
 
 
 def fall_cause_counts(causes: Sequence[Sequence[str]]) -> Dict[str, int]:

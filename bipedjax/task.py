@@ -82,16 +82,20 @@ def observe(qpos, qvel, prev_action, z0, layout: Layout) -> jnp.ndarray:
     ])
 
 
-def is_terminated(qpos, env_cfg) -> jnp.ndarray:
-    """The example's termination: fallen, strayed sideways, or tipped (bool scalar)."""
+def termination_conditions(qpos, env_cfg) -> Dict[str, jnp.ndarray]:
+    """The example's termination conditions by name: fallen (height), strayed sideways (lateral),
+    or tipped (roll, pitch, yaw). qpos has its coordinates along axis 0, so (nq,) gives bools and
+    (nq, E) one bool per episode (the evaluation's fall causes)."""
     yaw, pitch, roll = euler_zyx(qpos[3:7])
-    return (
-        (qpos[2] < env_cfg.fall_height)
-        | (jnp.abs(qpos[1]) > env_cfg.max_lateral)
-        | (jnp.abs(roll) > env_cfg.max_roll)
-        | (jnp.abs(pitch) > env_cfg.max_pitch)
-        | (jnp.abs(yaw) > env_cfg.max_yaw)
-    )
+    return {"height": qpos[2] < env_cfg.fall_height, "lateral": jnp.abs(qpos[1]) > env_cfg.max_lateral,
+            "roll": jnp.abs(roll) > env_cfg.max_roll, "pitch": jnp.abs(pitch) > env_cfg.max_pitch,
+            "yaw": jnp.abs(yaw) > env_cfg.max_yaw}
+
+
+def is_terminated(qpos, env_cfg) -> jnp.ndarray:
+    """Any of the termination conditions (bool scalar)."""
+    held = termination_conditions(qpos, env_cfg)
+    return held["height"] | held["lateral"] | held["roll"] | held["pitch"] | held["yaw"]
 
 
 def is_blown_up(qpos, qvel, max_qvel: float) -> jnp.ndarray:
