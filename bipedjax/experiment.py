@@ -284,17 +284,20 @@ class StoredArm:
     config: Config
 
     @property
-    def seed_dirs(self) -> Dict[int, Path]:
-        """seed -> its run directory, over every `s<first>-<count>` run of the arm."""
-        found = {}
+    def runs(self) -> List[Tuple[int, int, Path]]:
+        """(first seed, seed count, run root) of every `s<first>-<count>` run of the arm."""
+        found = []
         for run in sorted(self.root.glob("s*-*")):
             first, _, count = run.name[1:].partition("-")
-            if not (first.isdigit() and count.isdigit()):
-                continue
-            for i, d in enumerate(run_dirs(run, int(count))):
-                if d.is_dir():
-                    found[int(first) + i] = d
+            if first.isdigit() and count.isdigit():
+                found.append((int(first), int(count), run))
         return found
+
+    @property
+    def seed_dirs(self) -> Dict[int, Path]:
+        """seed -> its run directory, over every run of the arm."""
+        return {first + i: d for first, count, run in self.runs
+                for i, d in enumerate(run_dirs(run, count)) if d.is_dir()}
 
     def run_root(self, first: int, count: int) -> Path:
         return self.root / f"s{first}-{count}"
@@ -336,11 +339,12 @@ def train_arm(exp: Experiment, arm: Arm, store: Path, say: Callable[[str], None]
     stored.root.mkdir(parents=True, exist_ok=True)
     (stored.root / "config.json").write_text(json.dumps(to_dict(config), indent=2) + "\n")
     total = config.train.total_steps
-    have = stored.seed_dirs
-    # unfinished runs that hold wanted seeds continue where they stopped
-    pending = sorted({d.parent for s, d in have.items() if s in exp.seeds and not _finished(d, total)})
-    for run_root in pending:
-        first, count = (int(x) for x in run_root.name[1:].split("-"))
+    # unfinished runs that hold wanted seeds continue where they stopped (a one-seed run's
+    # directory is its root, so runs are found by name, not as their seeds' parents)
+    pending = [(first, count, run_root) for first, count, run_root in stored.runs
+               if any(first + i in exp.seeds and d.is_dir() and not _finished(d, total)
+                      for i, d in enumerate(run_dirs(run_root, count)))]
+    for first, count, run_root in pending:
         dirs = run_dirs(run_root, count)
         if latest_step(dirs[0]) is None:  # killed before its first checkpoint: start it again
             say(f"[{exp.name}] arm {arm.name}: seeds {first}..{first + count - 1} restart (no checkpoint yet)")

@@ -9,7 +9,8 @@ import json
 import pytest
 
 from bipedjax import experiment_report, trainer
-from bipedjax.experiment import Arm, Experiment, ExperimentError, Perturbation, Protocol, arm_key, arm_config, run
+from bipedjax.experiment import (Arm, Experiment, ExperimentError, Perturbation, Protocol, StoredArm, arm_key,
+                                 arm_config, run, train_arm)
 
 TINY = {"env.episode_seconds": 0.25, "agent.actor_hidden": (32, 32), "agent.critic_hidden": (32, 32),
         "agent.batch_size": 16}
@@ -183,6 +184,22 @@ def test_an_evaluation_of_another_checkpoint_of_the_same_step_is_redone(tiny_run
     assert seed0["evaluations"]["best-mjx"] == results["arms"]["a"]["seeds"][0]["evaluations"]["best-mjx"]
     assert json.loads(nominal.read_text())["checkpoint_commit_ns"] == saved[nominal]["checkpoint_commit_ns"]
     assert seed0["perturbations"]["friction x0.5"]["falls"] == 98
+
+
+def test_unfinished_runs_of_one_seed_and_of_several_resume_where_they_stopped(tmp_path, monkeypatch):
+    """A one-seed run's directory is its root (no seed_<k>/): a run stopped part-way resumes
+    from its root, as a several-seed run does, and a finished run trains no more."""
+    exp = _spec(seeds=(0, 1, 2, 3))
+    stored = StoredArm(tmp_path / arm_key(arm_config(exp, exp.arms[0])), arm_config(exp, exp.arms[0]))
+    (stored.run_root(0, 1) / "20").mkdir(parents=True)  # one seed, stopped at 20 of 30
+    for k, step in enumerate((20, 30)):  # two seeds in one program, stopped at 20
+        (stored.run_root(1, 2) / f"seed_{k}" / str(step)).mkdir(parents=True)
+    (stored.run_root(3, 1) / "30").mkdir(parents=True)  # finished
+    calls = []
+    monkeypatch.setattr(trainer, "run", lambda config, **kw: calls.append(config.train))
+    train_arm(exp, exp.arms[0], tmp_path, say=lambda msg: None)
+    assert [(t.seed, t.num_seeds, t.resume) for t in calls] == [
+        (0, 1, str(stored.run_root(0, 1))), (1, 2, str(stored.run_root(1, 2)))]
 
 
 def test_command_line_lists_and_refuses_in_one_line(capsys):
