@@ -35,6 +35,9 @@ policy of the run's learner (`bipedjax.learners.make_learner`) for one observati
 batch (N, 29), returning actions in [-1, 1]; `config` is the
 `Config` rebuilt from the JSON. `step` is "best" (the best/ checkpoint), "latest", a step number,
 or None: the best checkpoint when the run has one, else the latest; `policy.which` says which.
+`load_learner_state(where, step, config) -> (learner, state)` is the same read without the policy
+(the learner's whole saved state: both critics, targets, optimizers), and
+`load_replay_rows(where, step)` the filled rows of a saved replay buffer (`bipedjax.td_errors`).
 A resume always continues from the latest. Resume without a saved replay buffer starts from an empty buffer,
 which the trainer refills with `train.warmup_steps` of random actions before learning resumes.
 Every array is saved as one global array, whatever the devices it was split over, so a resume
@@ -64,6 +67,7 @@ from bipedjax.config import DEFAULT_MODEL_PATH, RESUME_MAY_DIFFER, Config, Confi
 from bipedjax.config_io import from_dict, replace_path, to_dict
 from bipedjax.env import BipedEnv
 from bipedjax.learners import make_learner
+from bipedjax.replay import Transition
 from bipedjax.robot import ACTION_SIZE
 from bipedjax.task import OBS_SIZE
 
@@ -463,7 +467,16 @@ def load_policy(ckpt_dir, step: Union[int, str, None] = None) -> Tuple[Policy, C
     run_dir = Path(ckpt_dir)
     where, step, which = select(run_dir, step)
     config = load_config(where, step)
-    # onto this process's first device, whatever devices the saving run used
+    learner, agent = load_learner_state(where, step, config)
+    params = learner.policy_params(agent)
+    return Policy(params=params, apply=jax.jit(learner.policy), step=step, run_dir=run_dir, which=which,
+                  committed_ns=commit_stamp(where, step)), config
+
+
+def load_learner_state(where: Path, step: int, config: Config) -> Tuple[Any, Any]:
+    """(learner, its saved state) of checkpoint `step` in run directory `where`: the saved learner
+    state read into the learner's own state structure (`make_learner(config).init`'s), onto this
+    process's first device whatever devices the saving run used."""
     state = _restore(where, step, state=ocp.args.StandardRestore(_saved_abstract(where, step, "state"))).state
     learner = make_learner(config, OBS_SIZE, ACTION_SIZE)
     try:
@@ -472,9 +485,22 @@ def load_policy(ckpt_dir, step: Union[int, str, None] = None) -> Tuple[Policy, C
         raise CheckpointError(f"checkpoint {where / str(step)} is from an incompatible model: its saved state holds "
                               f"no {config.agent.algo} learner that fits its config ({type(err).__name__}: {err})"
                               ) from err
-    params = learner.policy_params(agent)
-    return Policy(params=params, apply=jax.jit(learner.policy), step=step, run_dir=run_dir, which=which,
-                  committed_ns=commit_stamp(where, step)), config
+    return learner, agent
+
+
+def load_replay_rows(where: Path, step: int) -> Transition:
+    """The filled rows of checkpoint `step`'s replay buffer as numpy (every ring of a
+    data-parallel run's buffer, `bipedjax.replay.relay_shards`' layout)."""
+    if not (Path(where) / str(step) / "replay").is_dir():
+        raise CheckpointError(f"checkpoint {Path(where) / str(step)} holds no replay buffer "
+                              f"(train with --save-replay, as the experiment runner does)")
+    raw = _restore(where, step, replay=ocp.args.StandardRestore(_saved_abstract(where, step, "replay"))).replay
+    data = {k: np.asarray(v) for k, v in raw["data"].items() if v is not None}
+    shards = int(saved_layout(where, step).get("replay_shards", 1))
+    capacity = data["reward"].shape[0]
+    size = int(np.asarray(raw["size"]).reshape(-1)[0])  # rows filled in each ring
+    rows = np.concatenate([np.arange(size) + d * (capacity // shards) for d in range(shards)])
+    return Transition(**{k: v[rows] for k, v in data.items()})
 
 
 def _as_structure(template, raw):

@@ -193,8 +193,8 @@ def markdown(results: Dict[str, Any], figures: Sequence[str] = ()) -> str:
                      f"{max(walls) / 60 if walls else float('nan'):.1f} min | {np.median(sps) if sps else float('nan'):,.0f} |")
     lines += ["", "## Per seed", "",
               "| arm | seed | best step | up MJX | res4 MJX | up C | res4 C | latest step | latest up MJX | latest up C | "
-              "last-5 falls (of 20) | walks from | diverged |",
-              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+              "last-5 falls (of 20) | walks from | critic loss at the end (least) | diverged |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     pct = METRIC_BY_KEY["up_best_mjx"]
     for name, arm in results["arms"].items():
         for s in arm["seeds"]:
@@ -208,7 +208,7 @@ def markdown(results: Dict[str, Any], figures: Sequence[str] = ()) -> str:
                 f"{_fmt(g('best-mujoco', 'res4_share'), pct)} | {g('latest-mjx', 'step') or 0:,} | "
                 f"{_fmt(g('latest-mjx', 'up_rate'), pct)} | {_fmt(g('latest-mujoco', 'up_rate'), pct)} | "
                 f"{last5} | "
-                f"{walk} | {'yes' if s['diverged'] else 'no'} |")
+                f"{walk} | {_critic_loss_growth(s.get('train') or [])} | {'yes' if s['diverged'] else 'no'} |")
     lines += ["", "## Metrics over seeds", ""]
     for m in METRICS:
         rows = aggs[m.key]
@@ -388,6 +388,16 @@ def plot_perturbations(results: Dict[str, Any], path: Path) -> Optional[Path]:
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     return path
+
+
+def _critic_loss_growth(train: Sequence[Dict[str, Any]]) -> str:
+    """The logged critic loss at the end of training (median of the last five logs) and its least
+    value over the run: a critic whose loss grows by orders of magnitude while the mean Q holds
+    is diverging in a corner of its inputs (`bipedjax.td_errors`), which `diverged` does not see."""
+    losses = [r["critic_loss"] for r in train if r.get("critic_loss") is not None]
+    if not losses:
+        return "–"
+    return f"{float(np.median(losses[-5:])):.3g} ({min(losses):.2g})"
 
 
 def write(results: Dict[str, Any], folder: Path) -> List[Path]:

@@ -118,3 +118,24 @@ def test_bad_checkpoint_dirs_name_the_dir(runs, tmp_path):
         load_policy(corrupt)
     with pytest.raises(CheckpointError, match="does not exist"):
         trainer.run(tiny_config(tmp_path / "r", resume=str(missing)), verbose=False)
+
+
+def test_td_report_takes_the_learners_own_critic_loss_apart(runs):
+    """`td_errors.td_report` over a saved replay buffer: every stored row, and the mean of its
+    per-row squared errors is the loss the learner's own critic update computes on those rows."""
+    from bipedjax.checkpoint import load_learner_state, load_replay_rows
+    from bipedjax.td_errors import td_report
+
+    root, _, _ = runs
+    run_dir, step = root / "half" / "seed_1", CHUNK_STEPS
+    report = td_report(run_dir, step)
+    rows = load_replay_rows(run_dir, step)
+    assert report.rows == rows.reward.shape[0] == CHUNK_STEPS  # each agent step of the seed, stored once
+    learner, agent = load_learner_state(run_dir, step, load_config(run_dir, step))
+    # one chunk of rows: the report's smoothing noise is drawn with fold_in(PRNGKey(0), 0)
+    _, metrics = learner.critic_update(agent, rows, jax.random.fold_in(jax.random.PRNGKey(0), 0))
+    assert report.mean == pytest.approx(float(metrics["losses/critic"]), rel=1e-4)
+    assert report.median <= report.p99 <= report.max and 0 < report.top_share[1e-4] <= report.top_share[1e-2] <= 1
+    assert report.reward_range == (float(rows.reward.min()), float(rows.reward.max()))
+    with pytest.raises(CheckpointError, match="holds no replay buffer"):
+        td_report(root / "straight" / "seed_0", 2 * CHUNK_STEPS)

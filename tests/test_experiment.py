@@ -6,6 +6,7 @@ refused, and the command line reports in one line."""
 import dataclasses
 import json
 
+import numpy as np
 import pytest
 
 from bipedjax import experiment_report, trainer
@@ -110,6 +111,10 @@ def test_report_has_intervals_pairs_and_figures(tiny_run, tmp_path):
         assert (tmp_path / name).stat().st_size > 5_000, name
     assert len(written) == 6
     assert "the paper |" not in text
+    # each seed's critic loss at the end of training (median of its last five logs) beside its least
+    losses = [r["critic_loss"] for r in results["arms"]["a"]["seeds"][0]["train"]]
+    row = next(line for line in text.splitlines() if line.startswith("| a | 0 |"))
+    assert f"| {float(np.median(losses[-5:])):.3g} ({min(losses):.2g}) |" in row
     # the paper's value of a metric stands beside the arm it belongs to
     experiment_report.write({**results, "paper": {"b": {"train_reward_mean": 16.03}}}, tmp_path)
     table = (tmp_path / "report.md").read_text().split("### training episode reward mean")[1].split("###")[0]

@@ -1,0 +1,96 @@
+"""The critic's TD errors over a run's own replay buffer: where the critic loss comes from.
+
+A checkpoint saved with its replay buffer (`train.save_replay`, which the experiment runner
+turns on) holds every transition the critic trains on. For each stored row this computes the
+critic target y of the learner's own update (`critic_target`, target policy smoothing drawn
+once) and every critic's Q(s, a), so the logged `losses/critic` (the mean over the minibatch and
+the critics of (Q - y)^2) can be taken apart by row: how much of it a few rows carry, whether
+those rows end in a fall (`done`), and how far Q strays from anything the rewards can add up to.
+
+Why: on corner-sphere feet the logged critic loss grows from 0.3 at 2.5M agent steps to above
+1,000 at 3.5M while the mean Q stays at 25 (benchmarks/results/walking.md); this is the
+measurement that tells a diverging corner of the critic from a noisy target everywhere.
+
+  report = td_report(run_dir, step)     # TDReport: quantiles, loss shares, Q and target ranges
+  python benchmarks/critic_td.py RUN... # one table row per checkpoint that kept its replay
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Dict, NamedTuple, Optional, Tuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from bipedjax.checkpoint import load_config, load_learner_state, load_replay_rows
+from bipedjax.replay import Transition
+from bipedjax.td3 import TD3
+from bipedjax.td3c51 import TD3C51
+
+CHUNK = 50_000
+"""Rows per jitted call (memory: a few hundred MB at the default network sizes)."""
+TOP_SHARES = (1e-4, 1e-3, 1e-2)
+"""Fractions of the rows (largest errors first) whose share of the summed squared error is told."""
+
+
+class TDReport(NamedTuple):
+    """The squared TD errors (Q - y)^2 of every stored row, averaged over the critics."""
+
+    step: int
+    rows: int
+    mean: float  # the critic loss over the whole buffer (what the minibatch loss estimates)
+    median: float
+    p99: float
+    p999: float
+    max: float
+    top_share: Dict[float, float]  # fraction of rows -> their share of the summed error
+    done_share: float  # of all rows: terminations
+    top_done_share: float  # of the 0.1% of rows with the largest errors: terminations
+    q_range: Tuple[float, float]  # critic 1's Q(s, a) over the rows
+    target_range: Tuple[float, float]  # y over the rows
+    reward_range: Tuple[float, float]  # r over the rows
+    discount: float
+
+    @property
+    def return_bound(self) -> Tuple[float, float]:
+        """[min r, max r] / (1 - gamma): no discounted return of these rewards leaves it."""
+        return self.reward_range[0] / (1 - self.discount), self.reward_range[1] / (1 - self.discount)
+
+
+def td_report(where: Path, step: int, key: Optional[jax.Array] = None) -> TDReport:
+    """The squared TD errors of checkpoint `step` of run directory `where` over its replay."""
+    config = load_config(where, step)
+    learner, agent = load_learner_state(where, step, config)
+    if isinstance(learner, TD3C51):
+        raise ValueError(f"{where}: a distributional critic (td3c51) has no squared TD error to take apart")
+    rows = load_replay_rows(where, step)
+    key = jax.random.PRNGKey(0) if key is None else key
+
+    @jax.jit
+    def errors(batch: Transition, key):
+        # as an update sees the rows: normalized observations where the run normalizes them
+        batch = batch.replace(obs=learner.observe(agent, batch.obs), next_obs=learner.observe(agent, batch.next_obs))
+        target = learner.critic_target(agent, batch, key)
+        if isinstance(learner, TD3):
+            q = learner.q_values(agent.critic_params, batch.obs, batch.action)  # (2, N)
+        else:
+            q = learner.q_value(agent.critic_params, batch.obs, batch.action)[None]
+        return jnp.mean(jnp.square(q - target), axis=0), q[0], target
+
+    n = rows.reward.shape[0]
+    parts = [errors(jax.tree.map(lambda x: x[i:i + CHUNK], rows), jax.random.fold_in(key, i))
+             for i in range(0, n, CHUNK)]
+    err, q, target = (np.concatenate([np.asarray(p[j]) for p in parts]) for j in range(3))
+    order = np.argsort(-err)
+    cumulative = np.cumsum(err[order]) / max(err.sum(), 1e-30)
+    top = order[:max(1, n // 1000)]
+    done = np.asarray(rows.done) > 0.5
+    return TDReport(
+        step=step, rows=n, mean=float(err.mean()), median=float(np.median(err)),
+        p99=float(np.percentile(err, 99)), p999=float(np.percentile(err, 99.9)), max=float(err.max()),
+        top_share={f: float(cumulative[max(1, int(f * n)) - 1]) for f in TOP_SHARES},
+        done_share=float(done.mean()), top_done_share=float(done[top].mean()),
+        q_range=(float(q.min()), float(q.max())), target_range=(float(target.min()), float(target.max())),
+        reward_range=(float(rows.reward.min()), float(rows.reward.max())), discount=float(config.agent.discount))
