@@ -105,7 +105,11 @@ class ActionNoiseExploration:
         mu = self.policy(self.acting_params(state), obs)  # (num_envs, action_dim)
         sigma = self.noise.sigma(iteration)
         noise_state, eps = self.noise.sample(self.noise.reset(noise_state, first), key, sigma)
-        return jnp.clip(mu + eps, -1.0, 1.0), noise_state, {"noise/sigma": sigma}
+        metrics = {"noise/sigma": sigma}
+        if self.noise.cfg.env_sigma_range:  # mixed exploration: sigma is only the range's reference
+            spread = self.noise.env_sigmas(sigma, 2)
+            metrics.update({"noise/env_sigma_low": spread[0, 0], "noise/env_sigma_high": spread[1, 0]})
+        return jnp.clip(mu + eps, -1.0, 1.0), noise_state, metrics
 
 
 def average_gradients(inner: optax.GradientTransformation, axis_name: str) -> optax.GradientTransformation:

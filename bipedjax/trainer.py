@@ -276,9 +276,11 @@ def _log_line(r: Dict[str, Any], num_seeds: int) -> str:
         return "-" if v is None else fmt.format(v)
 
     seeds = f" (seed 0 of {num_seeds})" if num_seeds > 1 else ""
+    sigma = (f"{f('noise/env_sigma_low')}-{f('noise/env_sigma_high')} over the envs" if "noise/env_sigma_low" in r
+             else f('noise/sigma'))
     return (f"step {r['step']:,}{seeds}: episodes {r['episodes/count']}, episode reward {f('episodes/reward')}, "
             f"average {f('episodes/average_reward')}, Q0 {f('episodes/q0')}, "
             f"length {f('episodes/length', '{:.0f}')}, critic {f('losses/critic')}, actor {f('losses/actor')}, "
-            f"Q {f('q/mean')}, sigma {f('noise/sigma')}, {f('sps/agent', '{:,.0f}')} agent steps/s, "
+            f"Q {f('q/mean')}, sigma {sigma}, {f('sps/agent', '{:,.0f}')} agent steps/s, "
             f"{f('sps/updates', '{:,.0f}')} updates/s, nonfinite {r['env/nonfinite_resets']}, "
             f"rss {f('sys/rss_mb', '{:,.0f}')} MiB")

@@ -2,7 +2,6 @@
 the grouped `learn`, and a resume that may not switch the algorithm."""
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 

@@ -55,6 +55,10 @@ def test_run_writes_logs_per_seed(first_run):
         for key in ("episodes/reward", "episodes/q0", "episodes/length"):  # null in an interval where no episode ended
             assert key in last and any(r[key] is not None for r in logs), key
         assert all(f"reward/{t}" in last for t in TERM_NAMES)
+        # mixed exploration (the default) logs the envs' sigma range, which the log line prints
+        low, high = config.exploration.env_sigma_range
+        assert (last["noise/env_sigma_low"], last["noise/env_sigma_high"]) == pytest.approx((low, high))
+        assert f"sigma {low:.3g}-{high:.3g} over the envs" in trainer._log_line(last, 2)
         # physics steps per agent step as the env does them: its clock's advance in one step over
         # the model's timestep
         env = result.fns.env
