@@ -26,8 +26,6 @@ import numpy as np
 
 from bipedjax.checkpoint import load_config, load_learner_state, load_replay_rows
 from bipedjax.replay import Transition
-from bipedjax.td3 import TD3
-from bipedjax.td3c51 import TD3C51
 
 CHUNK = 50_000
 """Rows per jitted call (memory: a few hundred MB at the default network sizes)."""
@@ -63,22 +61,28 @@ def td_report(where: Path, step: int, key: Optional[jax.Array] = None) -> TDRepo
     """The squared TD errors of checkpoint `step` of run directory `where` over its replay."""
     config = load_config(where, step)
     learner, agent = load_learner_state(where, step, config)
-    if isinstance(learner, TD3C51):
-        raise ValueError(f"{where}: a distributional critic (td3c51) has no squared TD error to take apart")
     rows = load_replay_rows(where, step)
     key = jax.random.PRNGKey(0) if key is None else key
+
+    def critics(obs, action):
+        # every critic the loss averages over: twin critics stacked on a leading axis (the TD3
+        # family's `q_values`), else the one critic
+        if hasattr(learner, "q_values"):
+            return learner.q_values(agent.critic_params, obs, action)
+        return learner.q_value(agent.critic_params, obs, action)[None]
 
     @jax.jit
     def errors(batch: Transition, key):
         # as an update sees the rows: normalized observations where the run normalizes them
         batch = batch.replace(obs=learner.observe(agent, batch.obs), next_obs=learner.observe(agent, batch.next_obs))
         target = learner.critic_target(agent, batch, key)
-        if isinstance(learner, TD3):
-            q = learner.q_values(agent.critic_params, batch.obs, batch.action)  # (2, N)
-        else:
-            q = learner.q_value(agent.critic_params, batch.obs, batch.action)[None]
+        q = critics(batch.obs, batch.action)  # (critics, N)
         return jnp.mean(jnp.square(q - target), axis=0), q[0], target
 
+    first = jax.tree.map(lambda x: x[:1], rows)
+    if jax.eval_shape(learner.critic_target, agent, first, key).ndim != 1:
+        raise ValueError(f"{where}: the {config.agent.algo} learner's critic target is a distribution over returns, "
+                         f"not a value: there is no squared TD error to take apart")
     n = rows.reward.shape[0]
     parts = [errors(jax.tree.map(lambda x: x[i:i + CHUNK], rows), jax.random.fold_in(key, i))
              for i in range(0, n, CHUNK)]

@@ -11,7 +11,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parent.parent / "bipedjax"
 LAYERS = ("robot", "rewards", "checks", "networks", "noise", "replay", "learner", "ddpg", "td3", "td3c51", "learners",
           "devices", "config", "config_io", "presets", "randomize", "task", "env", "gym", "program", "pipeline", "rollout", "eval_stats", "gait",
-          "eval_training", "runlog", "checkpoint", "trainer", "plots", "video", "eval_report", "seedstats", "experiment",
+          "eval_training", "runlog", "checkpoint", "td_errors", "trainer", "plots", "video", "eval_report", "seedstats", "experiment",
           "experiments", "experiment_report")
 """The modules in the README's Layout order: each may import only the ones before it."""
 REGISTRY = "learners"
