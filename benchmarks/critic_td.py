@@ -15,11 +15,11 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import List, Optional, Sequence
+from typing import Optional, Sequence
 
 from common import REPO  # noqa: F401  (imports bipedjax quietly)
 
-from bipedjax.checkpoint import _steps
+from bipedjax.checkpoint import replay_steps
 from bipedjax.td_errors import TOP_SHARES, TDReport, td_report
 
 HEADER = ("| run | step | rows | mean (Q − y)² | median | 99.9th pct | max | "
@@ -35,10 +35,6 @@ def row(run: str, r: TDReport) -> str:
             f"{r.target_range[0]:.4g} … {r.target_range[1]:.4g} | {lo:.4g} … {hi:.4g} |")
 
 
-def with_replay(run_dir: Path) -> List[int]:
-    return [s for s in _steps(run_dir) if (run_dir / str(s) / "replay").is_dir()]
-
-
 def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("runs", nargs="+", type=Path, help="run directories (one seed's each)")
@@ -49,7 +45,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     lines, records = [HEADER, "|" + "---|" * (HEADER.count("|") - 1)], []
     print(lines[0]), print(lines[1])
     for run_dir in args.runs:
-        steps = with_replay(run_dir) if args.steps is None else args.steps
+        steps = replay_steps(run_dir) if args.steps is None else args.steps
         if not steps:
             raise SystemExit(f"{run_dir}: no checkpoint with its replay buffer (train with --save-replay)")
         for step in steps:

@@ -153,6 +153,12 @@ def latest_step(run_dir: Path) -> Optional[int]:
     return steps[-1] if steps else None
 
 
+def replay_steps(run_dir: Path) -> List[int]:
+    """The steps of a run directory's checkpoints that kept their replay buffer (--save-replay)."""
+    run_dir = Path(run_dir)
+    return [s for s in (_steps(run_dir) if run_dir.is_dir() else []) if (run_dir / str(s) / "replay").is_dir()]
+
+
 def best_step(run_dir: Path) -> Optional[int]:
     """The step of a run's best checkpoint (<run>/best/; None: the run has none)."""
     return latest_step(Path(run_dir) / BEST)
