@@ -9,6 +9,7 @@
   python train.py --num-seeds 4                     # 4 agents in one program: ckpt/seed_<k>/
   python train.py --eval-interval 100000            # evaluate as it trains; best checkpoint in ckpt/best/
   python train.py --resume ckpt/ --total-steps 4000000   # continue a run (its saved config)
+  python train.py --resume ckpt/ --total-steps 4000000 --lr-anneal-to 0.1   # ... annealing the learning rates from 2.0M
   python train.py --preset paper                    # the paper's settings (bipedjax.config.PAPER)
   python train.py --num-seeds 2 --devices 2         # 2 seeds on 2 devices (CPU: 2 XLA host devices)
   python train.py --devices auto --parallel data    # envs, replay and minibatches split over the devices
@@ -34,7 +35,8 @@ README); every process runs the same command, --devices counts all processes' de
 hosts each gets its share as XLA host devices), process 0 writes the logs and evaluations.
 --total-steps counts agent steps summed over all envs. With --resume DIR the saved run's config
 is the default for every option; only total_steps, the log, checkpoint and evaluation settings,
-max_to_keep, progress, tensorboard and save_replay may differ (a change of --algo or of any
+max_to_keep, progress, tensorboard, save_replay and the learning-rate annealing (--lr-anneal-to,
+--lr-anneal-start, --lr-anneal-steps) may differ (a change of --algo or of any
 learning setting is refused), and new checkpoints and logs go to DIR (or to --ckpt-dir, when
 given). Bad values are refused before anything compiles, with a one-line message and exit
 code 2.

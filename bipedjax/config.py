@@ -357,6 +357,16 @@ class TrainConfig:
     warmup_steps: int = 25_600
     """Agent steps (summed over envs) of uniform random actions, without updates, that fill the
     replay buffer before learning starts; also after a resume that did not restore the buffer."""
+    lr_anneal_to: float = 1.0
+    """Anneal both learning rates: from `lr_anneal_start` agent steps on they fall linearly to this
+    fraction of `agent.actor_lr` and `agent.critic_lr` over `lr_anneal_steps`, and stay there
+    (`bipedjax.learner.lr_schedule`; each Adam's own step count says where a run is, so a resume
+    carries on). 1.0: constant learning rates. A schedule of the steps ahead: a resume may change
+    these three (e.g. anneal a run that walks, resumed past its budget)."""
+    lr_anneal_start: int = 2_000_000
+    """Agent steps (per seed, summed over its envs) at which the annealing starts."""
+    lr_anneal_steps: int = 1_000_000
+    """Agent steps over which the learning rates fall to `lr_anneal_to` of their value."""
     replay_capacity: int = 1_000_000
     """Replay buffer size in transitions (per seed)."""
     chunk_iterations: int = 50
@@ -411,8 +421,12 @@ class TrainConfig:
         for name, low in (("num_envs", 1), ("total_steps", 1), ("num_seeds", 1), ("updates_per_step", 0),
                           ("warmup_steps", 0), ("replay_capacity", 1), ("chunk_iterations", 1),
                           ("log_interval", 1), ("checkpoint_interval", 0), ("max_to_keep", 1),
-                          ("eval_interval", 0), ("eval_episodes", 1), ("eval_seed", 0)):
+                          ("eval_interval", 0), ("eval_episodes", 1), ("eval_seed", 0),
+                          ("lr_anneal_start", 0), ("lr_anneal_steps", 1)):
             int_at_least(f"train.{name}", getattr(self, name), low)
+        positive("train.lr_anneal_to", self.lr_anneal_to)
+        check(self.lr_anneal_to <= 1.0, f"train.lr_anneal_to is a fraction of the learning rates, in (0, 1]; "
+              f"got {self.lr_anneal_to!r}")
         check(isinstance(self.seed, int) and not isinstance(self.seed, bool) and 0 <= self.seed < 2**31,
                f"train.seed must be an integer in [0, 2^31), got {self.seed!r}")
         check(self.replay_capacity >= self.num_envs,
@@ -431,7 +445,10 @@ them share one program (`bipedjax.trainer`'s memo). A resume may change all of t
 LAYOUT_FIELDS = ("devices", "parallel")
 """TrainConfig fields that say how a process runs the program, not what it learns: they shape the
 compiled program, but a resume may change them (restore onto another device count)."""
-RESUME_MAY_DIFFER = tuple(name for name in HOST_FIELDS if name != "seed") + LAYOUT_FIELDS
+SCHEDULE_FIELDS = ("lr_anneal_to", "lr_anneal_start", "lr_anneal_steps")
+"""TrainConfig fields of the learning-rate schedule: they enter the program, but they plan the
+steps ahead, so a resume may change them."""
+RESUME_MAY_DIFFER = tuple(name for name in HOST_FIELDS if name != "seed") + LAYOUT_FIELDS + SCHEDULE_FIELDS
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,8 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from bipedjax.learner import ActionNoiseExploration, Metrics, Mirror, gradient_step, make_optimizer, scan_updates
+from bipedjax.learner import (ActionNoiseExploration, Metrics, Mirror, gradient_step, lr_schedule, make_optimizer,
+                              scan_updates)
 from bipedjax.networks import l2_penalty, make_networks
 from bipedjax.noise import ActionNoise
 from bipedjax.replay import Transition
@@ -111,10 +112,19 @@ class DDPG(ActionNoiseExploration):
         self.action_size = action_size
         self.noise = ActionNoise(config.exploration, config.env.control_dt, action_size)
         self.actor, self.critic = self.make_networks()
-        self.actor_opt = make_optimizer(self.cfg.actor_lr, self.cfg.grad_clip, grad_axis)
-        self.critic_opt = make_optimizer(self.cfg.critic_lr, self.cfg.grad_clip, grad_axis)
+        # agent steps per critic update after the warm-up; the actor steps every actor_period-th
+        steps_per_update = config.train.num_envs / max(config.train.updates_per_step, 1)
+        self.actor_opt = make_optimizer(self.cfg.actor_lr, self.cfg.grad_clip, grad_axis,
+                                        lr_schedule(config.train, steps_per_update * self.actor_period))
+        self.critic_opt = make_optimizer(self.cfg.critic_lr, self.cfg.grad_clip, grad_axis,
+                                         lr_schedule(config.train, steps_per_update))
         self.critic_step = gradient_step(self.critic_loss, self.critic_opt)
         self.actor_step = gradient_step(self.actor_loss, self.actor_opt)
+
+    @property
+    def actor_period(self) -> int:
+        """Critic updates per actor update (DDPG: 1; TD3: its policy delay)."""
+        return 1
 
     @classmethod
     def check_config(cls, config) -> None:

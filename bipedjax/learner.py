@@ -123,11 +123,45 @@ def average_gradients(inner: optax.GradientTransformation, axis_name: str) -> op
     return optax.GradientTransformation(inner.init, update)
 
 
-def make_optimizer(lr: float, grad_clip: float, grad_axis: Optional[str] = None) -> optax.GradientTransformation:
+def lr_schedule(train, agent_steps_per_update: float) -> Optional[Callable[[jax.Array], jax.Array]]:
+    """The learning rate's fraction as a function of an optimizer's update count, from the
+    train section's annealing (`train.lr_anneal_to`, `_start`, `_steps`, in agent steps), for an
+    optimizer that steps once per `agent_steps_per_update` agent steps after the warm-up. None:
+    constant learning rates."""
+    if train.lr_anneal_to >= 1.0:
+        return None
+
+    def fraction(count: jax.Array) -> jax.Array:
+        agent_steps = train.warmup_steps + count.astype(jnp.float32) * agent_steps_per_update
+        progress = jnp.clip((agent_steps - train.lr_anneal_start) / train.lr_anneal_steps, 0.0, 1.0)
+        return 1.0 - (1.0 - train.lr_anneal_to) * progress
+
+    return fraction
+
+
+def scheduled(adam: optax.GradientTransformation, fraction: Callable[[jax.Array], jax.Array]
+              ) -> optax.GradientTransformation:
+    """optax.adam(lr) whose steps are scaled by `fraction(its update count)`: Adam's step is linear
+    in lr, so this is Adam at lr * fraction. Written here, not as optax.adam(schedule), because
+    that adds a schedule state beside Adam's: this one reads Adam's own count, so an optimizer
+    state and its checkpoint are the same with or without annealing (a run saved without it can
+    be resumed with it)."""
+
+    def update(grads, state, params=None):
+        updates, state = adam.update(grads, state, params)
+        scale = fraction(state[0].count)  # optax.adam's state: (ScaleByAdamState, EmptyState)
+        return jax.tree.map(lambda u: u * scale.astype(u.dtype), updates), state
+
+    return optax.GradientTransformation(adam.init, update)
+
+
+def make_optimizer(lr: float, grad_clip: float, grad_axis: Optional[str] = None,
+                   fraction: Optional[Callable[[jax.Array], jax.Array]] = None) -> optax.GradientTransformation:
     """Adam after clipping the gradient's global L2 norm to `grad_clip` (0: no clipping); with
     `grad_axis`, the gradients are first averaged over that mapped axis (`average_gradients`),
-    so the clipping sees the global minibatch's gradient."""
-    adam = optax.adam(lr)
+    so the clipping sees the global minibatch's gradient; with `fraction` (`lr_schedule`), its
+    learning rate is lr * fraction(update count)."""
+    adam = optax.adam(lr) if fraction is None else scheduled(optax.adam(lr), fraction)
     optimizer = optax.chain(optax.clip_by_global_norm(grad_clip), adam) if grad_clip > 0 else adam
     return optimizer if grad_axis is None else average_gradients(optimizer, grad_axis)
 

@@ -67,6 +67,10 @@ class TD3(DDPG):
         self.td3 = config.algos.td3
         super().__init__(config, obs_size, action_size, grad_axis, mirror)
 
+    @property
+    def actor_period(self) -> int:
+        return self.td3.policy_delay
+
     @classmethod
     def check_config(cls, config) -> None:
         # `learn` scans groups of policy_delay critic updates and one actor update, so an

@@ -5,13 +5,14 @@ import json
 import shutil
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from bipedjax import load_policy, trainer
-from bipedjax.checkpoint import CheckpointError, load_config
+from bipedjax.checkpoint import CheckpointError, load_config, load_learner_state
 from bipedjax.config import ConfigError
-from bipedjax.config_io import replace_path
+from bipedjax.config_io import replace_path, replace_paths
 from trainer_tiny import CHUNK_STEPS, tiny_config
 
 pytestmark = pytest.mark.e2e  # training runs, checkpoints and resumes
@@ -65,6 +66,25 @@ def test_resume_without_replay_refills_the_buffer(runs, tmp_path):
     assert resumed.steps == 2 * CHUNK_STEPS
     assert int(resumed.state.replay.size[0]) == CHUNK_STEPS  # only the new chunk's transitions
     assert int(resumed.state.agent.updates[0]) > 0  # learning resumed after the refill
+
+
+def test_a_resume_may_anneal_the_learning_rates(runs, tmp_path):
+    # the schedule plans the steps ahead: a run saved without it resumes with it, and the
+    # annealed second chunk learns less far than the straight run's
+    root, straight, _ = runs
+    shutil.copytree(root / "half", tmp_path / "half")
+    config = tiny_config(tmp_path / "half", chunks=2, resume=str(tmp_path / "half"))
+    config = replace_paths(config, {"train.lr_anneal_to": 0.01, "train.lr_anneal_start": 0, "train.lr_anneal_steps": 1})
+    annealed = trainer.run(config, verbose=False)
+    before = load_learner_state(root / "half" / "seed_0", CHUNK_STEPS, load_config(root / "half" / "seed_0"))[1]
+
+    def moved(state, seed):
+        return sum(float(jnp.sum(jnp.abs(a - b))) for a, b in zip(
+            jax.tree.leaves(trainer.seed_slice(state.agent.actor_params, seed)), jax.tree.leaves(before.actor_params)))
+
+    assert 0 < moved(annealed.state, 0) < 0.1 * moved(straight.state, 0)
+    saved = load_config(tmp_path / "half" / "seed_0")
+    assert saved.train.lr_anneal_to == 0.01  # the new checkpoints keep the schedule they ran with
 
 
 def test_config_mismatch_is_refused(runs):

@@ -181,3 +181,36 @@ def test_actor_mirror_loss_without_the_tasks_mirror_maps_is_refused():
     state = learner.init(jax.random.PRNGKey(7))
     with pytest.raises(ValueError, match="needs the task's mirror maps"):
         learner.actor_loss(state.actor_params, state.critic_params, _batch(jax.random.PRNGKey(8)))
+
+
+def test_lr_annealing_is_adam_at_the_scheduled_fraction_with_the_same_state():
+    # 64 envs x 4 updates: 16 agent steps per critic update after a warm-up of 1,000 steps;
+    # annealed from 2,600 agent steps (critic update 100) to a quarter over 1,600 (update 200)
+    train = dataclasses.replace(Config().train, num_envs=64, updates_per_step=4, warmup_steps=1_000,
+                                lr_anneal_to=0.25, lr_anneal_start=2_600, lr_anneal_steps=1_600)
+    annealed = DDPG(Config(agent=CFG, train=train), OBS, ACT)
+    plain = DDPG(Config(agent=CFG, train=dataclasses.replace(train, lr_anneal_to=1.0)), OBS, ACT)
+    params = plain.init(jax.random.PRNGKey(11)).critic_params
+    grads = jax.tree.map(lambda x: jnp.full_like(x, 0.3), params)
+    state = plain.critic_opt.init(params)
+    assert jax.tree.structure(annealed.critic_opt.init(params)) == jax.tree.structure(state)
+    for count, fraction in ((0, 1.0), (99, 1.0), (149, 0.625), (199, 0.25), (5_000, 0.25)):
+        at = jax.tree.map(lambda x: x, state)
+        at = (at[0], (at[1][0]._replace(count=jnp.asarray(count, jnp.int32)),) + tuple(at[1][1:]))
+        step_plain, _ = plain.critic_opt.update(grads, at, params)
+        step_annealed, new_state = annealed.critic_opt.update(grads, at, params)
+        assert int(new_state[1][0].count) == count + 1
+        for a, p in zip(jax.tree.leaves(step_annealed), jax.tree.leaves(step_plain)):
+            np.testing.assert_allclose(a, fraction * p, rtol=1e-6)
+    # TD3's actor steps once per policy_delay (2) critic updates: 32 agent steps per actor update,
+    # so actor update 75 is at 3,400 agent steps, half-way
+    from bipedjax.td3 import TD3
+    td3 = TD3(Config(agent=CFG, train=train), OBS, ACT)
+    actor = td3.init(jax.random.PRNGKey(12)).actor_params
+    state = td3.actor_opt.init(actor)
+    state = (state[0], (state[1][0]._replace(count=jnp.asarray(74, jnp.int32)),) + tuple(state[1][1:]))
+    ones = jax.tree.map(jnp.ones_like, actor)
+    annealed_step, _ = td3.actor_opt.update(ones, state, actor)
+    plain_step, _ = TD3(Config(agent=CFG, train=dataclasses.replace(train, lr_anneal_to=1.0)), OBS, ACT
+                        ).actor_opt.update(ones, state, actor)
+    np.testing.assert_allclose(jax.tree.leaves(annealed_step)[0], 0.625 * jax.tree.leaves(plain_step)[0], rtol=1e-6)

@@ -244,6 +244,8 @@ def test_a_coefficient_the_reward_does_not_read_leaves_the_key():
     assert key({"reward.name": "r3", "reward.b1": 7.0}) != key({"reward.name": "r3"})
     assert key({"reward.name": "r3", "reward.k5": 7.0}) == key({"reward.name": "r3"})  # nor r3 a k
     assert key({"reward.name": "r3-untuned", "reward.b1": 7.0}) == key({"reward.name": "r3-untuned"})
+    # the learning-rate annealing, added after the store's first arms: off, it leaves the key
+    assert key({"train.lr_anneal_to": 1.0}) == key({}) != key({"train.lr_anneal_to": 0.1})
 
 
 def test_a_saved_spec_differing_in_an_unread_coefficient_is_the_same_spec(tmp_path):

@@ -78,6 +78,8 @@ def test_help_documents_options(capsys):
     (["--bogus", "1"], "bogus"),
     (["--discount", "1.5"], "discount"),
     (["--actor-hidden", "0"], "actor_hidden"),
+    (["--lr-anneal-to", "1.5"], "lr_anneal_to"),
+    (["--lr-anneal-steps", "0"], "lr_anneal_steps"),
     (["--resume", "/nonexistent/ckpt"], "/nonexistent/ckpt"),
 ])
 def test_bad_values_give_one_line_and_exit_2(argv, words, capsys):
