@@ -9,7 +9,7 @@
   python train.py --num-seeds 4                     # 4 agents in one program: ckpt/seed_<k>/
   python train.py --eval-interval 100000            # evaluate as it trains; best checkpoint in ckpt/best/
   python train.py --resume ckpt/ --total-steps 4000000   # continue a run (its saved config)
-  python train.py --resume ckpt/ --total-steps 4000000 --lr-anneal-to 0.1   # ... annealing the learning rates from 2.0M
+  python train.py --resume ckpt/ --total-steps 4000000 --lr-anneal-to 1   # ... keeping the learning rates constant past 2.0M
   python train.py --preset paper                    # the paper's settings (bipedjax.config.PAPER)
   python train.py --num-seeds 2 --devices 2         # 2 seeds on 2 devices (CPU: 2 XLA host devices)
   python train.py --devices auto --parallel data    # envs, replay and minibatches split over the devices

@@ -357,14 +357,17 @@ class TrainConfig:
     warmup_steps: int = 25_600
     """Agent steps (summed over envs) of uniform random actions, without updates, that fill the
     replay buffer before learning starts; also after a resume that did not restore the buffer."""
-    lr_anneal_to: float = 1.0
+    lr_anneal_to: float = 0.1
     """Anneal both learning rates: from `lr_anneal_start` agent steps on they fall linearly to this
     fraction of `agent.actor_lr` and `agent.critic_lr` over `lr_anneal_steps`, and stay there
     (`bipedjax.learner.lr_schedule`; each Adam's own step count says where a run is, so a resume
     carries on). 1.0: constant learning rates. A schedule of the steps ahead: a resume may change
-    these three (e.g. anneal a run that walks, resumed past its budget)."""
+    these three (e.g. anneal a run that walks, resumed past its budget). The default starts at the
+    default budget, so a default run is the same with it or without it, and one trained on, or
+    resumed, past 2.0M agent steps is annealed."""
     lr_anneal_start: int = 2_000_000
-    """Agent steps (per seed, summed over its envs) at which the annealing starts."""
+    """Agent steps (per seed, summed over its envs) at which the annealing starts; a run whose
+    budget ends there or before is not annealed."""
     lr_anneal_steps: int = 1_000_000
     """Agent steps over which the learning rates fall to `lr_anneal_to` of their value."""
     replay_capacity: int = 1_000_000

@@ -37,6 +37,7 @@ PAPER = {
     "exploration.sigma_min": 0.0,
     "exploration.env_sigma_range": (),
     "train.replay_capacity": 1_000_000,
+    "train.lr_anneal_to": 1.0,  # constant learning rates, past any budget
     # The paper's proposed reward, its episodes and noise, and the example's reset.
     "reward.name": "r3",
     "env.episode_seconds": 20.0,

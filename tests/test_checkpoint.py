@@ -87,6 +87,16 @@ def test_a_resume_may_anneal_the_learning_rates(runs, tmp_path):
     assert saved.train.lr_anneal_to == 0.01  # the new checkpoints keep the schedule they ran with
 
 
+def test_annealing_that_starts_at_the_budget_leaves_the_run_bit_for_bit(runs, tmp_path):
+    # what lets a schedule past the budget stay out of the runner's keys (`experiment._spec_config`)
+    root, straight, _ = runs
+    config = replace_paths(tiny_config(tmp_path, chunks=2), {"train.lr_anneal_to": 0.1,
+                                                             "train.lr_anneal_start": 2 * CHUNK_STEPS})
+    late = trainer.run(config, verbose=False)
+    assert late.fns is not straight.fns  # its own program, with the schedule in it
+    assert _equal_trees(late.state, straight.state)
+
+
 def test_config_mismatch_is_refused(runs):
     root, _, _ = runs
     config = replace_path(tiny_config(root / "half", chunks=2, resume=str(root / "half")), "agent.actor_lr", 5e-4)

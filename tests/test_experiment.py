@@ -244,8 +244,11 @@ def test_a_coefficient_the_reward_does_not_read_leaves_the_key():
     assert key({"reward.name": "r3", "reward.b1": 7.0}) != key({"reward.name": "r3"})
     assert key({"reward.name": "r3", "reward.k5": 7.0}) == key({"reward.name": "r3"})  # nor r3 a k
     assert key({"reward.name": "r3-untuned", "reward.b1": 7.0}) == key({"reward.name": "r3-untuned"})
-    # the learning-rate annealing, added after the store's first arms: off, it leaves the key
-    assert key({"train.lr_anneal_to": 1.0}) == key({}) != key({"train.lr_anneal_to": 0.1})
+    # the learning-rate annealing, added after the store's first arms: off, or starting at or past
+    # the budget (30 steps here), it leaves the key; starting within it, it is in the key
+    off, past = {"train.lr_anneal_to": 1.0}, {"train.lr_anneal_to": 0.1, "train.lr_anneal_start": 30}
+    within = {"train.lr_anneal_to": 0.1, "train.lr_anneal_start": 10}
+    assert key(off) == key(past) == key({}) != key(within) != key({**within, "train.lr_anneal_to": 0.5})
 
 
 def test_a_saved_spec_differing_in_an_unread_coefficient_is_the_same_spec(tmp_path):
@@ -271,3 +274,19 @@ def test_robustness_is_one_number_a_seed_over_the_perturbation_set():
     assert metric.value(seed) == pytest.approx(0.5)
     assert metric.value({"perturbations": {}}) is None  # no perturbation set: no score, not 0
     assert "up_perturbed_best_mjx" in experiment_report.PAIR_METRICS
+
+
+def test_a_spec_saved_before_the_annealing_existed_is_the_same_spec(tmp_path):
+    from bipedjax.experiment import check_spec
+
+    exp = _spec(arms=(Arm("a", dict(TINY)),), pairs=())
+    check_spec(exp, tmp_path)
+    saved = json.loads((tmp_path / "spec.json").read_text())
+    for name in ("lr_anneal_to", "lr_anneal_start", "lr_anneal_steps"):
+        del saved["configs"]["a"]["train"][name]  # read as constant learning rates (the legacy value)
+    (tmp_path / "spec.json").write_text(json.dumps(saved))
+    check_spec(exp, tmp_path)  # today's annealing starts past this budget: the same runs
+    saved["configs"]["a"]["train"].update(lr_anneal_to=0.1, lr_anneal_start=10)  # annealed within it
+    (tmp_path / "spec.json").write_text(json.dumps(saved))
+    with pytest.raises(ExperimentError, match="resolved config"):
+        check_spec(exp, tmp_path)
