@@ -148,7 +148,7 @@ def run(config: Config, *, verbose: bool = True) -> RunResult:
         f"{total_iterations // iters_per_chunk} chunks of {iters_per_chunk} iterations x {t.num_envs} envs, "
         f"{t.updates_per_step} update(s) of {config.agent.batch_size} per iteration; run dir "
         f"{dirs[0] if len(dirs) == 1 else Path(t.ckpt_dir) / 'seed_<k>'}")
-    if t.lr_anneal_to < 1.0:
+    if t.lr_anneal_to < 1.0 and t.lr_anneal_start < t.total_steps:
         say(f"learning rates annealed linearly to {t.lr_anneal_to:g}x from {t.lr_anneal_start:,} to "
             f"{t.lr_anneal_start + t.lr_anneal_steps:,} agent steps")
 
