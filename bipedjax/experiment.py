@@ -50,7 +50,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from bipedjax.checkpoint import BEST, best_step, commit_stamp, latest_step, run_dirs
-from bipedjax.config import HOST_FIELDS, LAYOUT_FIELDS, Config, ConfigError
+from bipedjax.config import HOST_FIELDS, LAYOUT_FIELDS, SCHEDULE_FIELDS, Config, ConfigError
 from bipedjax.config_io import from_dict, replace_path, replace_paths, to_dict
 from bipedjax.eval_report import EvalError, EvalOptions, apply_overrides, evaluate_run, json_safe, write_json
 from bipedjax.gait import GaitConfig
@@ -252,8 +252,7 @@ def _spec_config(config: Config) -> Dict[str, Any]:
     if config.train.lr_anneal_start >= config.train.total_steps:
         # a schedule that starts at or past the budget leaves the run as it is, bit for bit (tested):
         # as if off, so arms stored before it existed keep their keys and specs
-        data["train"].update({name.split(".")[1]: json_safe(off) for name, off in KEY_ADDED_OFF.items()
-                              if name.startswith("train.lr_anneal")})
+        data["train"].update({name: json_safe(KEY_ADDED_OFF[f"train.{name}"]) for name in SCHEDULE_FIELDS})
     return data
 
 

@@ -69,8 +69,8 @@ def test_resume_without_replay_refills_the_buffer(runs, tmp_path):
 
 
 def test_a_resume_may_anneal_the_learning_rates(runs, tmp_path):
-    # the schedule plans the steps ahead: a run saved without it resumes with it, and the
-    # annealed second chunk learns less far than the straight run's
+    # the schedule plans the steps ahead: a run saved with another one (the default's, which
+    # starts past this budget) resumes with this one, and its second chunk learns less far
     root, straight, _ = runs
     shutil.copytree(root / "half", tmp_path / "half")
     config = tiny_config(tmp_path / "half", chunks=2, resume=str(tmp_path / "half"))

@@ -195,8 +195,7 @@ def test_lr_annealing_is_adam_at_the_scheduled_fraction_with_the_same_state():
     state = plain.critic_opt.init(params)
     assert jax.tree.structure(annealed.critic_opt.init(params)) == jax.tree.structure(state)
     for count, fraction in ((0, 1.0), (99, 1.0), (149, 0.625), (199, 0.25), (5_000, 0.25)):
-        at = jax.tree.map(lambda x: x, state)
-        at = (at[0], (at[1][0]._replace(count=jnp.asarray(count, jnp.int32)),) + tuple(at[1][1:]))
+        at = (state[0], (state[1][0]._replace(count=jnp.asarray(count, jnp.int32)),) + tuple(state[1][1:]))
         step_plain, _ = plain.critic_opt.update(grads, at, params)
         step_annealed, new_state = annealed.critic_opt.update(grads, at, params)
         assert int(new_state[1][0].count) == count + 1
