@@ -249,9 +249,9 @@ def _spec_config(config: Config) -> Dict[str, Any]:
     not refuse a saved r1 arm's spec, whose runs it cannot change)."""
     data = comparable(json_safe(to_dict(config)))
     _key_reward(config, data)
-    if config.train.lr_anneal_start >= config.train.total_steps:
-        # a schedule that starts at or past the budget leaves the run as it is, bit for bit (tested):
-        # as if off, so arms stored before it existed keep their keys and specs
+    if config.train.lr_anneal_to >= 1.0 or config.train.lr_anneal_start >= config.train.total_steps:
+        # constant rates, or a schedule that starts at or past the budget, leave the run as it is, bit
+        # for bit (tested): as if off, so arms stored before it existed keep their keys and specs
         data["train"].update({name: json_safe(KEY_ADDED_OFF[f"train.{name}"]) for name in SCHEDULE_FIELDS})
     return data
 

@@ -249,6 +249,9 @@ def test_a_coefficient_the_reward_does_not_read_leaves_the_key():
     off, past = {"train.lr_anneal_to": 1.0}, {"train.lr_anneal_to": 0.1, "train.lr_anneal_start": 30}
     within = {"train.lr_anneal_to": 0.1, "train.lr_anneal_start": 10}
     assert key(off) == key(past) == key({}) != key(within) != key({**within, "train.lr_anneal_to": 0.5})
+    # constant rates leave the schedule's start and length unread: an arm that pins them off keeps
+    # its key whatever the default's start is
+    assert key({**within, "train.lr_anneal_to": 1.0}) == key(off)
 
 
 def test_a_saved_spec_differing_in_an_unread_coefficient_is_the_same_spec(tmp_path):
