@@ -10,6 +10,9 @@ learns `updates_per_step` updates of the default minibatch):
   ddpg        DDPG
   td3         TD3 as the trainer runs it: `TD3.learn` scans groups of policy_delay critic updates
               followed by one actor and target update
+  td3_const   TD3 at constant learning rates (`--lr-anneal-to 1`): the default anneals them
+              (`bipedjax.learner.scheduled`, one multiply of every Adam step by the scheduled
+              fraction), and this line, against `td3`, is what that costs
   td3_cond    TD3 through `update` called in a plain scan: the delay is a `lax.cond` on the
               update count, which under the seed vmap (a batched count) becomes a select that
               computes the actor update at every critic update; the baseline that shows the
@@ -50,6 +53,7 @@ from bipedjax.td3 import TD3  # noqa: E402
 
 NETWORKS = ((400, 300), (256, 256))
 UPDATE_REPLAY_ROWS = 65536  # the fixed random replay the update-only timing samples from
+CONSTANT_RATES = {"train.lr_anneal_to": 1.0}  # no scheduled Adam: the td3_const line
 
 
 class TD3WithCond(TD3):
@@ -59,10 +63,11 @@ class TD3WithCond(TD3):
         return scan_updates(self.update, state, sample, keys)
 
 
-def _config(algo: str, hidden: Sequence[int], num_seeds: int, iterations: int, quick: bool) -> Config:
-    """The default config but for the algorithm, the networks, the seeds and the chunk (warm-up 0);
-    --quick: `common.QUICK_TRAINING`'s batch and buffer."""
-    return common.bench_config({**(common.QUICK_TRAINING if quick else {}), "agent.algo": algo,
+def _config(algo: str, hidden: Sequence[int], num_seeds: int, iterations: int, quick: bool,
+            extra: Dict[str, Any]) -> Config:
+    """The default config but for the algorithm, the networks, the seeds, the chunk (warm-up 0)
+    and `extra`; --quick: `common.QUICK_TRAINING`'s batch and buffer."""
+    return common.bench_config({**(common.QUICK_TRAINING if quick else {}), **extra, "agent.algo": algo,
                                 "agent.actor_hidden": tuple(hidden), "agent.critic_hidden": tuple(hidden),
                                 "train.num_seeds": num_seeds, "train.chunk_iterations": iterations,
                                 "train.warmup_steps": 0})
@@ -87,8 +92,8 @@ def _update_only(learner, cfg: Config):
 def measure(hidden: Sequence[int], num_seeds: int, iterations: int, repeats: int, quick: bool) -> List[Dict[str, Any]]:
     """One line per variant for one network size and seed count, timed interleaved."""
     variants = {}
-    for name, algo in (("ddpg", "ddpg"), ("td3", "td3"), ("td3_cond", "td3"), ("td3c51", "td3c51")):
-        cfg = _config(algo, hidden, num_seeds, iterations, quick)
+    for name, algo in (("ddpg", "ddpg"), ("td3", "td3"), ("td3_const", "td3"), ("td3_cond", "td3"), ("td3c51", "td3c51")):
+        cfg = _config(algo, hidden, num_seeds, iterations, quick, CONSTANT_RATES if name == "td3_const" else {})
         learner = TD3WithCond(cfg, OBS_SIZE, ACTION_SIZE) if name == "td3_cond" else program.biped_learner(cfg)
         fns = program.make_train(cfg, learner)
         ts = fns.init(program.seed_keys(cfg))
