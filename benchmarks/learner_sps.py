@@ -53,7 +53,10 @@ from bipedjax.td3 import TD3  # noqa: E402
 
 NETWORKS = ((400, 300), (256, 256))
 UPDATE_REPLAY_ROWS = 65536  # the fixed random replay the update-only timing samples from
-CONSTANT_RATES = {"train.lr_anneal_to": 1.0}  # no scheduled Adam: the td3_const line
+VARIANTS = (("ddpg", "ddpg", {}), ("td3", "td3", {}),
+            ("td3_const", "td3", {"train.lr_anneal_to": 1.0}),  # no scheduled Adam
+            ("td3_cond", "td3", {}), ("td3c51", "td3c51", {}))
+"""(line, algorithm, settings over the default config) of every timed learner."""
 
 
 class TD3WithCond(TD3):
@@ -92,8 +95,8 @@ def _update_only(learner, cfg: Config):
 def measure(hidden: Sequence[int], num_seeds: int, iterations: int, repeats: int, quick: bool) -> List[Dict[str, Any]]:
     """One line per variant for one network size and seed count, timed interleaved."""
     variants = {}
-    for name, algo in (("ddpg", "ddpg"), ("td3", "td3"), ("td3_const", "td3"), ("td3_cond", "td3"), ("td3c51", "td3c51")):
-        cfg = _config(algo, hidden, num_seeds, iterations, quick, CONSTANT_RATES if name == "td3_const" else {})
+    for name, algo, settings in VARIANTS:
+        cfg = _config(algo, hidden, num_seeds, iterations, quick, settings)
         learner = TD3WithCond(cfg, OBS_SIZE, ACTION_SIZE) if name == "td3_cond" else program.biped_learner(cfg)
         fns = program.make_train(cfg, learner)
         ts = fns.init(program.seed_keys(cfg))
