@@ -213,6 +213,9 @@ class RewardConfig:
     air_time_target: float = 0.1
     """feet_air_time pays the swing time beyond this at each touchdown, s (MuJoCo Playground's
     0.1)."""
+    forward_speed_cap: float = 0.35
+    """The opt-in forward_velocity_capped term pays v_x up to this, in m/s, and no more (0.35: the
+    default's walk, below the gait classes' res3 line at 0.44 m/s for the nominal leg)."""
     extra_scales: Dict[str, float] = field(default_factory=dict)
     """Overrides or additions, term name -> scale, on top of the chosen reward's table (e.g.
     {"alive": 0.5} adds an alive bonus to r3). Scale 0 turns a term off; it stays logged."""
@@ -224,6 +227,7 @@ class RewardConfig:
                 finite(f"reward.{f.name}", getattr(self, f.name))
         for name in ("touchdown_height", "min_air_time", "air_time_target"):
             nonnegative(f"reward.{name}", getattr(self, name))
+        positive("reward.forward_speed_cap", self.forward_speed_cap)
         for term, scale in self.extra_scales.items():
             check(term in TERM_NAMES, f"reward.extra_scales: unknown reward term {term!r}; known terms: {', '.join(TERM_NAMES)}")
             finite(f"reward.extra_scales[{term!r}]", scale)

@@ -17,8 +17,12 @@ under `reward/<term>` whatever its scale, so a term switched off (scale 0) stays
 
 Two terms are in no table of the paper: feet_air_time and step_length look at the feet's
 touchdowns (a foot touches down when its sole comes within `RewardConfig.touchdown_height` of
-the floor after `min_air_time` in the air). They are opt-in additions to any reward through
-`RewardConfig.extra_scales` (e.g. {"step_length": 10.0}); r1, r2 and r3 stay as printed.
+the floor after `min_air_time` in the air). A third, forward_velocity_capped, pays v_x only up
+to `RewardConfig.forward_speed_cap`: the paper's v_x terms are linear, so a faster gait always
+earns more, and runs that learn early speed past the res3 line. They are opt-in additions to any
+reward through `RewardConfig.extra_scales` (e.g. {"step_length": 10.0}, or {"forward_velocity":
+0.0, "forward_velocity_capped": 1.0} for r1 with its speed term capped); r1, r2 and r3 stay as
+printed.
 """
 
 from __future__ import annotations
@@ -46,10 +50,15 @@ class RewardInputs(NamedTuple):
     air_time: jnp.ndarray  # (2,) s, how long each foot had been in the air before this step
     foot_x: jnp.ndarray  # (2,) m, the feet's fore-aft positions after the step
     air_time_target: float  # s, the swing time feet_air_time pays from
+    forward_speed_cap: float  # m/s, the speed above which forward_velocity_capped pays no more
 
 
 def forward_velocity(i: RewardInputs):
     return i.qvel[0]
+
+
+def forward_velocity_capped(i: RewardInputs):
+    return jnp.minimum(i.qvel[0], i.forward_speed_cap)
 
 
 def lateral_velocity(i: RewardInputs):
@@ -127,7 +136,7 @@ def step_length(i: RewardInputs):
 
 TERMS: Dict[str, Callable[[RewardInputs], jnp.ndarray]] = {
     f.__name__: f
-    for f in (forward_velocity, lateral_velocity, vertical_velocity, forward_position_sq,
+    for f in (forward_velocity, forward_velocity_capped, lateral_velocity, vertical_velocity, forward_position_sq,
               lateral_position_sq, height_sq, height_error, alive, prev_action_effort,
               torque_effort, lateral_velocity_sq, vertical_velocity_sq, pitch_sq, roll_sq, yaw_sq,
               vertical_accel_abs, feet_air_time, step_length)

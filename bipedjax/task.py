@@ -214,7 +214,8 @@ class Task:
             qpos=qpos, qvel=qvel, prev_qvel=prev_qvel.astype(jnp.float32), action=action,
             prev_action=prev_action, z0=z0, control_dt=cfg.control_dt, episode_seconds=cfg.episode_seconds,
             touchdown=touchdown, air_time=air_time, foot_x=jnp.asarray(foot_x, jnp.float32),
-            air_time_target=self.config.reward.air_time_target)
+            air_time_target=self.config.reward.air_time_target,
+            forward_speed_cap=self.config.reward.forward_speed_cap)
         terms = rewards.compute_terms(inputs)
         reward = rewards.total_reward(terms, self.reward_scales)
         obs = observe(qpos, qvel, action, z0, self.layout)

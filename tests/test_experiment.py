@@ -252,6 +252,8 @@ def test_a_coefficient_the_reward_does_not_read_leaves_the_key():
     # constant rates leave the schedule's start and length unread: an arm that pins them off keeps
     # its key whatever the default's start is
     assert key({**within, "train.lr_anneal_to": 1.0}) == key(off)
+    # the speed cap of the opt-in capped speed term, added later: moved from its default, in the key
+    assert key({"reward.forward_speed_cap": 0.5}) != key({})
 
 
 def test_a_saved_spec_differing_in_an_unread_coefficient_is_the_same_spec(tmp_path):
@@ -293,3 +295,18 @@ def test_a_spec_saved_before_the_annealing_existed_is_the_same_spec(tmp_path):
     (tmp_path / "spec.json").write_text(json.dumps(saved))
     with pytest.raises(ExperimentError, match="resolved config"):
         check_spec(exp, tmp_path)
+
+
+def test_every_committed_arm_keeps_the_store_key_it_was_recorded_under():
+    """A field added to the config (`KEY_ADDED_OFF`, `KEY_UNREAD_COEFFICIENTS`, the schedule's
+    normalization) must leave the key of every config saved before it, so the committed reports'
+    runs stay where the store holds them."""
+    from pathlib import Path
+
+    from bipedjax.config_io import from_dict
+
+    results = sorted((Path(__file__).parent.parent / "benchmarks" / "results").glob("*/results.json"))
+    assert results
+    for path in results:
+        for name, arm in json.loads(path.read_text())["arms"].items():
+            assert arm_key(from_dict(arm["config"])) == Path(arm["store"]).name, f"{path.parent.name}: arm {name}"

@@ -30,7 +30,7 @@ def inputs(x=0.0, y=0.0, z=Z0, euler=(0.0, 0.0, 0.0), v=(0.0, 0.0, 0.0), prev_v=
     qvel[:3], prev_qvel[:3] = v, prev_v
     return rewards.RewardInputs(jnp.asarray(qpos), jnp.asarray(qvel), jnp.asarray(prev_qvel),
                                 jnp.asarray(action), jnp.asarray(prev_action), jnp.asarray(Z0), TS, TF,
-                                jnp.asarray(touchdown), jnp.asarray(air_time), jnp.asarray(foot_x), 0.1)
+                                jnp.asarray(touchdown), jnp.asarray(air_time), jnp.asarray(foot_x), 0.1, 0.35)
 
 
 def terms(**kw):
@@ -143,7 +143,18 @@ def test_touchdown_terms_pay_steps_that_pass_the_other_foot():
     assert terms(touchdown=(1.0, 0.0), air_time=(0.2, 0.0), foot_x=(0.10, 0.16))["step_length"] == pytest.approx(-0.06)
     # no touchdown, nothing paid, wherever the feet are
     assert terms(foot_x=(0.0, 0.3), air_time=(0.5, 0.5))["step_length"] == 0.0
-    for name in ("feet_air_time", "step_length"):  # opt-in: in no table of the paper
+    for name in ("feet_air_time", "step_length", "forward_velocity_capped"):  # opt-in: in no table of the paper
         assert all(name not in rewards.reward_scales(RewardConfig(name=r)) for r in ("r1", "r2", "r3"))
     with_step = RewardConfig(name="r1", extra_scales={"step_length": 10.0})
     assert rewards.reward_scales(with_step)["step_length"] == 10.0
+
+
+def test_capped_speed_term_pays_up_to_the_cap_and_no_more():
+    assert terms(v=(0.2, 0.0, 0.0))["forward_velocity_capped"] == pytest.approx(0.2)  # below: v_x
+    assert terms(v=(0.6, 0.0, 0.0))["forward_velocity_capped"] == pytest.approx(0.35)  # above: the cap
+    assert terms(v=(-0.3, 0.0, 0.0))["forward_velocity_capped"] == pytest.approx(-0.3)  # backwards still costs
+    capped_r1 = RewardConfig(name="r1", extra_scales={"forward_velocity": 0.0, "forward_velocity_capped": 1.0})
+    scales = rewards.reward_scales(capped_r1)
+    assert scales["forward_velocity"] == 0.0 and scales["forward_velocity_capped"] == 1.0
+    with pytest.raises(ConfigError, match="reward.forward_speed_cap must be"):
+        Config(reward=RewardConfig(forward_speed_cap=0.0)).validate()

@@ -172,3 +172,23 @@ def test_initial_joint_noise_perturbs_the_stance_within_its_bound():
     noisy = np.asarray(_draws(_task(init_joint_noise=0.15)).qpos)[:, 7:13] - stance
     assert np.abs(noisy).max() <= 0.15 + 1e-6 and np.abs(noisy).max() > 0.14  # uniform over the whole range
     assert np.abs(noisy.mean(axis=0)).max() < 0.02 and noisy.std(axis=0).min() > 0.07  # centred, U(+-0.15) per episode
+
+
+def test_the_capped_speed_term_reads_the_configured_cap():
+    from bipedjax.config import RewardConfig
+    from bipedjax.gym import BipedGymEnv
+
+    cap = 0.02
+    env = BipedGymEnv(Config(env=EnvConfig(episode_seconds=1.0), reward=RewardConfig(forward_speed_cap=cap)).validate())
+    env.reset(options={"key": jax.random.PRNGKey(0)})
+    rng = np.random.default_rng(2)
+    above = 0
+    for _ in range(env.config.env.episode_steps):
+        _, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, 6).astype(np.float32))
+        speed = info["reward/forward_velocity"]
+        assert info["reward/forward_velocity_capped"] == pytest.approx(min(speed, cap), abs=1e-6)
+        above += speed > cap
+        if terminated or truncated:
+            break
+    env.close()
+    assert above > 0  # random torques move the torso forward faster than the cap at some step
