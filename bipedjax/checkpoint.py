@@ -526,13 +526,24 @@ def _as_structure(template, raw):
                 raise TypeError(f"cannot follow {key!r}")
         return node
 
+    def per_step_metric(path):
+        # the env state's metrics (reward/<term>) are each step's values, written anew by every
+        # step: a term added since the checkpoint was saved starts from zeros, as at a reset
+        names = [getattr(key, "name", getattr(key, "key", None)) for key in path]
+        return names[:2] == ["env_state", "metrics"] and len(names) == 3
+
     paths, treedef = jax.tree_util.tree_flatten_with_path(template)
     leaves = []
     for path, expected in paths:
         if np.prod(expected.shape) == 0:  # not stored (`save`)
             leaves.append(jnp.zeros(expected.shape, expected.dtype))
             continue
-        value = jnp.asarray(at(path))
+        try:
+            value = jnp.asarray(at(path))
+        except KeyError:
+            if not per_step_metric(path):
+                raise
+            value = jnp.zeros(expected.shape, expected.dtype)
         if value.shape != expected.shape:
             raise ValueError(f"{jax.tree_util.keystr(path)} has shape {value.shape}, the config's learner "
                              f"{expected.shape}")

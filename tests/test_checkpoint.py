@@ -169,3 +169,29 @@ def test_td_report_takes_the_learners_own_critic_loss_apart(runs):
     assert report.reward_range == (float(rows.reward.min()), float(rows.reward.max()))
     with pytest.raises(CheckpointError, match="holds no replay buffer"):
         td_report(root / "straight" / "seed_0", 2 * CHUNK_STEPS)
+
+
+def test_a_reward_term_added_since_the_save_restores_as_zeros():
+    # a checkpoint from before a reward term existed has no env_state.metrics["reward/<term>"]:
+    # each step writes those anew, so it restores as zeros; any other missing leaf is refused
+    from typing import Any, NamedTuple
+
+    from bipedjax.checkpoint import _as_structure
+
+    class Env(NamedTuple):
+        obs: Any
+        metrics: Any
+
+    class State(NamedTuple):
+        env_state: Any
+        updates: Any
+
+    f32 = lambda *shape: jax.ShapeDtypeStruct(shape, jnp.float32)  # noqa: E731
+    template = State(Env(f32(2, 3), {"reward/alive": f32(2), "reward/new_term": f32(2)}), f32(1))
+    saved = {"env_state": {"obs": np.ones((2, 3)), "metrics": {"reward/alive": np.full(2, 0.5)}}, "updates": np.ones(1)}
+    state = _as_structure(template, saved)
+    np.testing.assert_array_equal(state.env_state.metrics["reward/new_term"], np.zeros(2))
+    np.testing.assert_array_equal(state.env_state.metrics["reward/alive"], np.full(2, 0.5))
+    del saved["updates"]
+    with pytest.raises(KeyError):
+        _as_structure(template, saved)
