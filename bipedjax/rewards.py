@@ -15,10 +15,10 @@ u_{t-1} is the action before the one just applied, as printed (it is in the obse
 zhat = z/z0 - 1 and h = z0, the env's initial torso height. Each term is logged, unscaled,
 under `reward/<term>` whatever its scale, so a term switched off (scale 0) stays visible.
 
-Two terms are in no table of the paper: feet_air_time and step_length look at the feet's
+Three terms are in no table of the paper. feet_air_time and step_length look at the feet's
 touchdowns (a foot touches down when its sole comes within `RewardConfig.touchdown_height` of
-the floor after `min_air_time` in the air). A third, forward_velocity_capped, pays v_x only up
-to `RewardConfig.forward_speed_cap`: the paper's v_x terms are linear, so a faster gait always
+the floor after `min_air_time` in the air). forward_velocity_capped pays v_x only up to
+`RewardConfig.forward_speed_cap`: the paper's v_x terms are linear, so a faster gait always
 earns more, and runs that learn early speed past the res3 line. They are opt-in additions to any
 reward through `RewardConfig.extra_scales` (e.g. {"step_length": 10.0}, or {"forward_velocity":
 0.0, "forward_velocity_capped": 1.0} for r1 with its speed term capped); r1, r2 and r3 stay as
