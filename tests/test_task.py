@@ -5,7 +5,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from bipedjax.config import Config, EnvConfig, RandomizeConfig
+from bipedjax.config import Config, EnvConfig, RandomizeConfig, RewardConfig
 from bipedjax.robot import leg_geometry
 from bipedjax.task import Task, leg_angles
 
@@ -175,7 +175,6 @@ def test_initial_joint_noise_perturbs_the_stance_within_its_bound():
 
 
 def test_the_capped_speed_term_reads_the_configured_cap():
-    from bipedjax.config import RewardConfig
     from bipedjax.gym import BipedGymEnv
 
     cap = 0.02
