@@ -78,6 +78,10 @@ class ObsStats:
     def normalize(self, obs: jax.Array) -> jax.Array:
         return jnp.clip((obs - self.mean) / jnp.sqrt(self.var + 1e-6), -OBS_CLIP, OBS_CLIP)
 
+    def denormalize(self, normalized: jax.Array) -> jax.Array:
+        """The raw observation a normalized one stands for (exact but where it was clipped)."""
+        return normalized * jnp.sqrt(self.var + 1e-6) + self.mean
+
 
 OBS_CLIP = 10.0
 """Normalized observations are clipped to +-this many standard deviations."""
@@ -221,24 +225,33 @@ class DDPG(ActionNoiseExploration):
         """The metrics of an actor update (`actor_update`)."""
         return ("losses/actor",) + (("losses/actor_mirror",) if self.cfg.actor_mirror_loss > 0 else ())
 
-    def mirror_error(self, actor_params, obs: jax.Array, action: Optional[jax.Array] = None) -> jax.Array:
-        """mean |mu(mirror(s)) - mirror(mu(s))|^2 over raw observations (N, obs_dim): how far the
-        actor is from acting as its own mirror image (`agent.actor_mirror_loss`). `action`: mu(obs)
-        where the caller has it already."""
+    def mirror_error(self, actor_params, obs: jax.Array, action: Optional[jax.Array] = None,
+                     obs_stats: Optional[ObsStats] = None) -> jax.Array:
+        """mean |mu(mirror(s)) - mirror(mu(s))|^2 over observations (N, obs_dim) as the actor sees
+        them: how far the actor is from acting as its own mirror image (`agent.actor_mirror_loss`).
+        Raw observations, or ones normalized by `obs_stats`: then the mirror image is that of the
+        raw observation each stands for, normalized by the same statistics (the mirror maps are
+        maps of raw observations). `action`: mu(obs) where the caller has it already."""
         if self.mirror is None:
             raise ValueError("agent.actor_mirror_loss needs the task's mirror maps: build the learner with "
                              "make_learner(..., mirror=Mirror(...)), as bipedjax.program.biped_learner does")
         action = self.act(actor_params, obs) if action is None else action
-        return jnp.mean(jnp.sum(jnp.square(self.act(actor_params, self.mirror.obs(obs)) - self.mirror.action(action)),
-                                axis=-1))
+        if obs_stats is None:
+            mirrored = self.mirror.obs(obs)
+        else:
+            mirrored = obs_stats.normalize(self.mirror.obs(obs_stats.denormalize(obs)))
+        return jnp.mean(jnp.sum(jnp.square(self.act(actor_params, mirrored) - self.mirror.action(action)), axis=-1))
 
-    def actor_loss(self, actor_params, critic_params, batch: Transition) -> Tuple[jax.Array, Tuple[jax.Array, ...]]:
+    def actor_loss(self, actor_params, critic_params, batch: Transition,
+                   obs_stats: Optional[ObsStats] = None) -> Tuple[jax.Array, Tuple[jax.Array, ...]]:
+        """-mean Q(s, mu(s)) (+ L2, + the mirror loss) on a minibatch as the networks see it;
+        `obs_stats`: the statistics it was normalized with (for the mirror loss), else None."""
         action = self.act(actor_params, batch.obs)
         q = self.q_value(critic_params, batch.obs, action)  # (N,)
         pg_loss = -jnp.mean(q)
         loss = pg_loss + 0.5 * self.cfg.actor_l2 * l2_penalty(actor_params)
         if self.cfg.actor_mirror_loss > 0:
-            mirror = self.mirror_error(actor_params, batch.obs, action)
+            mirror = self.mirror_error(actor_params, batch.obs, action, obs_stats)
             return loss + self.cfg.actor_mirror_loss * mirror, (pg_loss, mirror)
         return loss, (pg_loss,)
 
@@ -260,7 +273,8 @@ class DDPG(ActionNoiseExploration):
         """Table 1 lines 11-12: one actor step against the current critic, then every target
         network moves by tau towards its online network."""
         actor_params, actor_opt_state, actor_stats = self.actor_step(
-            state.actor_params, state.actor_opt_state, self.actor_critic_params(state), batch)
+            state.actor_params, state.actor_opt_state, self.actor_critic_params(state), batch,
+            state.obs_stats if self.cfg.normalize_observations else None)
         tau = self.cfg.tau
         state = state.replace(
             actor_params=actor_params,

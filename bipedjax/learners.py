@@ -105,7 +105,8 @@ class AgentConfig:
     Locomotion"): w * mean over the minibatch of |mu(mirror(s)) - mirror(mu(s))|^2 is added to the
     actor's loss, so the policy acts in a state's mirror image as the mirror image of its action
     there; a gait with one leg always leading (a skip, a split stance) breaks that. It regularizes
-    the policy, where `mirror_batches` adds mirrored data (either works without the other). 0: off."""
+    the policy, where `mirror_batches` adds mirrored data (either works without the other). With
+    `normalize_observations` the mirror image is that of the raw observation, normalized. 0: off."""
     policy_average: float = 0.0
     """Rate rho of a Polyak average of the actor, average <- (1 - rho) average + rho actor after
     every actor update, which is then the run's policy: the in-training evaluation, the best
@@ -131,9 +132,6 @@ class AgentConfig:
         check(self.tau <= 1.0, f"agent.tau must be in (0, 1], got {self.tau!r}")
         int_at_least("agent.batch_size", self.batch_size, 1)
         nonnegative("agent.actor_mirror_loss", self.actor_mirror_loss)
-        check(self.actor_mirror_loss == 0 or not self.normalize_observations,
-              "agent.actor_mirror_loss with agent.normalize_observations is not supported: the loss mirrors raw "
-              "observations, and the actor sees normalized ones")
         nonnegative("agent.policy_average", self.policy_average)
         check(self.policy_average <= 1.0, f"agent.policy_average must be in [0, 1], got {self.policy_average!r}")
         check(not self.act_with_average or self.policy_average > 0,

@@ -176,6 +176,34 @@ def test_actor_mirror_loss_adds_the_mirror_error_and_makes_the_actor_its_own_mir
     assert after < 0.2 * without, (after, without)
 
 
+def test_actor_mirror_loss_on_normalized_observations_mirrors_the_raw_observation():
+    """With observation normalization the actor sees normalized states: its mirror loss compares
+    the policy on the raw state's mirror image with the mirrored policy, as the policy acts."""
+    from bipedjax.ddpg import ObsStats
+    from bipedjax.learner import Mirror
+    from bipedjax.task import mirror_action, mirror_obs
+
+    learner = DDPG(Config(agent=dataclasses.replace(CFG, normalize_observations=True, actor_mirror_loss=1.0,
+                                                    actor_final_init=0.5)), OBS, ACT,
+                   mirror=Mirror(mirror_obs, mirror_action))
+    raw = _batch(jax.random.PRNGKey(40))
+    raw = raw.replace(obs=1.0 + 0.5 * raw.obs, next_obs=1.0 + 0.5 * raw.next_obs)  # stats far from (0, 1)
+    state = learner.init(jax.random.PRNGKey(41))
+    state = state.replace(obs_stats=ObsStats.initial(OBS).add(raw.obs))
+    state, seen = learner.prepare(state, raw)
+    _, (_, error) = learner.actor_loss(state.actor_params, state.critic_params, seen, state.obs_stats)
+    policy = learner.policy_params(state)  # raw observations in, as evaluation and acting use it
+    by_hand = np.mean(np.sum((np.asarray(learner.policy(policy, mirror_obs(raw.obs)))
+                              - np.asarray(mirror_action(learner.policy(policy, raw.obs)))) ** 2, axis=-1))
+    assert float(error) == pytest.approx(by_hand, rel=1e-4) and by_hand > 1e-2
+    # mirroring the normalized vector as if it were raw is another, wrong, number
+    naive = float(learner.mirror_error(state.actor_params, seen.obs))
+    assert abs(naive - by_hand) > 0.05 * by_hand
+    # and the trainer's update passes the statistics: the loss it logs is the same
+    _, metrics = learner.actor_update(state, seen)
+    assert float(metrics["losses/actor_mirror"]) == pytest.approx(by_hand, rel=1e-4)
+
+
 def test_actor_mirror_loss_without_the_tasks_mirror_maps_is_refused():
     learner = DDPG(Config(agent=dataclasses.replace(CFG, actor_mirror_loss=1.0)), OBS, ACT)
     state = learner.init(jax.random.PRNGKey(7))
