@@ -140,8 +140,9 @@ class RewardConfig:
 
     name: RewardName = "r1"
     """Which reward: r1 (Heess et al., Eq. 10; the MathWorks example's), r2 (Eq. 11), r3 (the
-    paper's proposal, Eq. 12; `--preset paper`) or r3-untuned (r3 with this project's b1..b9
-    before they were tuned, `bipedjax.rewards.R3_UNTUNED`; the b fields do not apply to it)."""
+    paper's proposal, Eq. 12; `--preset paper`), r3-untuned (r3 with this project's b1..b9
+    before they were tuned, `bipedjax.rewards.R3_UNTUNED`; the b fields do not apply to it) or
+    r1-capped (r1 with its v_x term capped at `forward_speed_cap`: a faster gait earns no more)."""
 
     # r1 = v_x - 3 y^2 - 50 zhat^2 + 25 Ts/Tf - 0.02 sum(u_{t-1}^2), as printed.
     r1_forward_velocity: float = 1.0
@@ -214,8 +215,9 @@ class RewardConfig:
     """feet_air_time pays the swing time beyond this at each touchdown, s (MuJoCo Playground's
     0.1)."""
     forward_speed_cap: float = 0.35
-    """The opt-in forward_velocity_capped term pays v_x up to this, in m/s, and no more (0.35: the
-    default's walk, below the gait classes' res3 line at 0.44 m/s for the nominal leg)."""
+    """The forward_velocity_capped term (r1-capped's speed term) pays v_x up to this, in m/s, and
+    no more (0.35: the default's walk, below the gait classes' res3 line at 0.44 m/s for the
+    nominal leg)."""
     extra_scales: Dict[str, float] = field(default_factory=dict)
     """Overrides or additions, term name -> scale, on top of the chosen reward's table (e.g.
     {"alive": 0.5} adds an alive bonus to r3). Scale 0 turns a term off; it stays logged."""

@@ -33,6 +33,7 @@ LEGACY_VALUES = {
     "train.eval_interval": 0,
     "exploration.env_sigma_range": (),
     "train.lr_anneal_to": 1.0,
+    "agent.normalize_observations": False,
 }
 """Fields added after configs were first saved with checkpoints, and the value that reproduces the
 behaviour from before they existed: a saved config without one reads as that value, not as

@@ -217,6 +217,23 @@ keyed at this value whatever the config says, so a new default for r3's b1..b9 l
 r2 arms, and the default recipe, at their stored keys. Frozen: never edit these values."""
 
 
+KEY_REWARD_ALIASES = {"r1-capped": "r1"}
+"""Reward names added after the store's first arms as another reward's table with some scales
+changed, with that reward: an arm keys as it with the changed scales in its extra_scales, so the
+runs of `r1` with {"forward_velocity": 0, "forward_velocity_capped": 1} (stored before the name
+existed) are the runs of `r1-capped`, which sums the same terms in the same order (tested)."""
+
+
+def _unaliased_reward(config: Config) -> Config:
+    base = KEY_REWARD_ALIASES.get(config.reward.name)
+    if base is None:
+        return config
+    plain = reward_scales(dataclasses.replace(config.reward, name=base, extra_scales={}))
+    scales = reward_scales(config.reward)
+    changed = {term: scale for term, scale in scales.items() if plain.get(term) != scale}
+    return dataclasses.replace(config, reward=dataclasses.replace(config.reward, name=base, extra_scales=changed))
+
+
 def _key_reward(config: Config, data: Dict[str, Any]) -> None:
     scales = reward_scales(config.reward)
     for name, keyed in KEY_UNREAD_COEFFICIENTS.items():
@@ -248,6 +265,7 @@ def _spec_config(config: Config) -> Dict[str, Any]:
     """An arm's config as spec.json is compared and as its store key starts: `comparable`, and
     the reward coefficients its reward does not read at their keyed values (a new r3 default must
     not refuse a saved r1 arm's spec, whose runs it cannot change)."""
+    config = _unaliased_reward(config)
     data = comparable(json_safe(to_dict(config)))
     _key_reward(config, data)
     if config.train.lr_anneal_to >= 1.0 or config.train.lr_anneal_start >= config.train.total_steps:

@@ -78,8 +78,9 @@ EXPERIMENTS: Dict[str, Experiment] = {
     "c1-rewards": Experiment(
         name="c1-rewards",
         description="Claim C1 (the paper): r3 gives a better gait than r1 and r2. The default learner with "
-                    "each reward (r1 is the default).",
-        arms=(Arm("r1", description="the default recipe (r1)"), Arm("r2", {"reward.name": "r2"}),
+                    "each of the paper's rewards, each named (a new default reward leaves the claim's arms).",
+        arms=(Arm("r1", {"reward.name": "r1"}, description="the default learner with the paper's r1"),
+              Arm("r2", {"reward.name": "r2"}),
               Arm("r3", {"reward.name": "r3"})),
         seeds=CLAIM_SEEDS, total_steps=BUDGET, protocol=_protocol(), pairs=(("r3", "r1"), ("r3", "r2"), ("r2", "r1"))),
     "c2-agents": Experiment(
@@ -90,7 +91,7 @@ EXPERIMENTS: Dict[str, Experiment] = {
         arms=(Arm("ddpg-r2-paper", {"reward.name": "r2"}, preset="paper"),
               Arm("td3-r1-paper", {"reward.name": "r1", "agent.algo": "td3"}, preset="paper"),
               Arm("ddpg-r2-recipe", {"reward.name": "r2", "agent.algo": "ddpg"}),
-              Arm("td3-r1-recipe", description="the default recipe (TD3, r1)")),
+              Arm("td3-r1-recipe", {"reward.name": "r1"}, description="the default learner (TD3) with the paper's r1")),
         seeds=CLAIM_SEEDS, total_steps=BUDGET, protocol=_protocol(),
         pairs=(("ddpg-r2-paper", "td3-r1-paper"), ("ddpg-r2-recipe", "td3-r1-recipe"))),
     "c3-noise": Experiment(

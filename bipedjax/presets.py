@@ -21,6 +21,7 @@ PAPER = {
     "agent.critic_final_init": 5e-3,
     "agent.critic_layer_norm": False,
     "agent.mirror_batches": False,
+    "agent.normalize_observations": False,
     "agent.actor_lr": 1e-3,
     "agent.critic_lr": 1e-3,
     "agent.actor_l2": 1e-5,

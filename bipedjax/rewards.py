@@ -19,10 +19,13 @@ Three terms are in no table of the paper. feet_air_time and step_length look at 
 touchdowns (a foot touches down when its sole comes within `RewardConfig.touchdown_height` of
 the floor after `min_air_time` in the air). forward_velocity_capped pays v_x only up to
 `RewardConfig.forward_speed_cap`: the paper's v_x terms are linear, so a faster gait always
-earns more, and runs that learn early speed past the res3 line. They are opt-in additions to any
-reward through `RewardConfig.extra_scales` (e.g. {"step_length": 10.0}, or {"forward_velocity":
-0.0, "forward_velocity_capped": 1.0} for r1 with its speed term capped); r1, r2 and r3 stay as
-printed.
+earns more, and runs that learn early speed past the res3 line. They are additions to any reward through `RewardConfig.extra_scales` (e.g.
+{"step_length": 10.0}); r1, r2 and r3 stay as printed. One table is not the paper's:
+
+  r1-capped = min(v_x, cap) - 3 y^2 - 50 zhat^2 + 25 Ts/Tf - 0.02 sum(u_{t-1}^2)
+
+r1 with its speed term capped at `RewardConfig.forward_speed_cap` (`--reward r1-capped`; measured
+in benchmarks/results/walking.md, rows 39 and 40).
 """
 
 from __future__ import annotations
@@ -157,6 +160,13 @@ def _r1(c) -> Dict[str, float]:
     }
 
 
+def _r1_capped(c) -> Dict[str, float]:
+    # r1's table with its v_x term swapped for the capped one in place (forward_velocity kept at
+    # scale 0, logged, first): the same terms in the same order as r1 with extra_scales
+    # {"forward_velocity": 0, "forward_velocity_capped": 1}, so the two sum bit for bit alike
+    return {**_r1(c), "forward_velocity": 0.0, "forward_velocity_capped": c.r1_forward_velocity}
+
+
 def _r2(c) -> Dict[str, float]:
     return {
         "forward_velocity": c.k1,
@@ -194,7 +204,7 @@ def _r3_untuned(c) -> Dict[str, float]:
 
 
 REWARD_TABLES: Dict[str, Callable[[Any], Dict[str, float]]] = {"r1": _r1, "r2": _r2, "r3": _r3,
-                                                               "r3-untuned": _r3_untuned}
+                                                               "r3-untuned": _r3_untuned, "r1-capped": _r1_capped}
 """The rewards by name: each maps a `RewardConfig`'s coefficients to its signed scale table.
 `bipedjax.config` takes the reward names from here."""
 

@@ -252,8 +252,23 @@ def test_a_coefficient_the_reward_does_not_read_leaves_the_key():
     # constant rates leave the schedule's start and length unread: an arm that pins them off keeps
     # its key whatever the default's start is
     assert key({**within, "train.lr_anneal_to": 1.0}) == key(off)
-    # the speed cap of the opt-in capped speed term, added later: moved from its default, in the key
+    # the speed cap of the capped speed term, added later: moved from its default, in the key
     assert key({"reward.forward_speed_cap": 0.5}) != key({})
+
+
+def test_r1_capped_keys_as_r1_with_its_speed_term_swapped_by_extra_scales():
+    """The default reward's name came after its runs (stored as r1 with extra scales): both are
+    one arm, and r1-capped with more scales is r1 with all of them."""
+    exp = _spec()
+    key = lambda overrides: arm_key(arm_config(exp, Arm("x", overrides)))  # noqa: E731
+    swapped = {"forward_velocity": 0.0, "forward_velocity_capped": 1.0}
+    assert key({"reward.name": "r1-capped"}) == key({"reward.name": "r1", "reward.extra_scales": swapped})
+    assert key({"reward.name": "r1-capped", "reward.extra_scales": {"step_length": 5.0}}) == \
+        key({"reward.name": "r1", "reward.extra_scales": {**swapped, "step_length": 5.0}})
+    assert key({"reward.name": "r1-capped", "reward.r1_forward_velocity": 2.0}) == \
+        key({"reward.name": "r1", "reward.extra_scales": {**swapped, "forward_velocity_capped": 2.0}})
+    assert key({"reward.name": "r1-capped"}) != key({"reward.name": "r1"})
+    assert key({"reward.name": "r1-capped", "reward.forward_speed_cap": 0.5}) != key({"reward.name": "r1-capped"})
 
 
 def test_a_saved_spec_differing_in_an_unread_coefficient_is_the_same_spec(tmp_path):

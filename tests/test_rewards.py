@@ -156,5 +156,10 @@ def test_capped_speed_term_pays_up_to_the_cap_and_no_more():
     capped_r1 = RewardConfig(name="r1", extra_scales={"forward_velocity": 0.0, "forward_velocity_capped": 1.0})
     scales = rewards.reward_scales(capped_r1)
     assert scales["forward_velocity"] == 0.0 and scales["forward_velocity_capped"] == 1.0
+    # r1-capped is that table, term for term and in the same order (the sum is taken in it, so the
+    # two are the same float sum: the store keys them as one arm, `experiment.KEY_REWARD_ALIASES`)
+    assert list(rewards.reward_scales(RewardConfig(name="r1-capped")).items()) == list(scales.items())
+    doubled = rewards.reward_scales(RewardConfig(name="r1-capped", r1_forward_velocity=2.0))
+    assert doubled["forward_velocity_capped"] == 2.0 and doubled["forward_velocity"] == 0.0
     with pytest.raises(ConfigError, match="reward.forward_speed_cap must be"):
         Config(reward=RewardConfig(forward_speed_cap=0.0)).validate()

@@ -52,8 +52,10 @@ def test_a_config_saved_before_a_field_existed_keeps_the_behaviour_it_was_traine
 
     saved = to_dict(Config())
     del saved["exploration"]["env_sigma_range"], saved["agent"]["mirror_batches"]
-    old = from_dict(saved)  # one sigma in every env and plain minibatches, not today's defaults
+    del saved["agent"]["normalize_observations"]
+    old = from_dict(saved)  # one sigma in every env, plain minibatches, raw observations
     assert old.exploration.env_sigma_range == () and not old.agent.mirror_batches
+    assert not old.agent.normalize_observations
     assert Config().exploration.env_sigma_range and from_dict(to_dict(Config())) == Config()
 
 
