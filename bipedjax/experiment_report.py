@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any, Callable, Dict, List, NamedTuple, Optional, Sequence
+from typing import Any, Callable, Dict, List, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -186,11 +186,9 @@ def markdown(results: Dict[str, Any], figures: Sequence[str] = ()) -> str:
              "## Arms", "", "| arm | base | overrides | training wall-clock (program) | agent steps/s (program) |",
              "|---|---|---|---:|---:|"]
     for name, arm in results["arms"].items():
-        walls = [s["wall_seconds"] for s in arm["seeds"] if s["wall_seconds"]]
-        sps = [s["agent_sps"] for s in arm["seeds"] if s["agent_sps"]]
         overrides = ", ".join(f"`{k}={v}`" for k, v in arm["overrides"].items()) or "–"
-        lines.append(f"| {name} | {arm['preset'] or 'defaults'} | {overrides} | "
-                     f"{max(walls) / 60 if walls else float('nan'):.1f} min | {np.median(sps) if sps else float('nan'):,.0f} |")
+        walls, sps = _program_figures(arm["seeds"])
+        lines.append(f"| {name} | {arm['preset'] or 'defaults'} | {overrides} | {walls} | {sps} |")
     lines += ["", "## Per seed", "",
               "| arm | seed | best step | up MJX | res4 MJX | up C | res4 C | latest step | latest up MJX | latest up C | "
               "last-5 falls (of 20) | walks from | critic loss at the end (least) | diverged |",
@@ -388,6 +386,29 @@ def plot_perturbations(results: Dict[str, Any], path: Path) -> Optional[Path]:
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     return path
+
+
+def _program_figures(seeds) -> Tuple[str, str]:
+    """An arm's training wall-clock and agent steps/s, one figure per program its seeds ran in
+    (the runner may train an arm's seeds in several: seeds stored earlier, or one left over for a
+    device), each labelled with its seeds where there are several."""
+    programs: Dict[str, list] = {}
+    for s in seeds:
+        run = Path(s["run_dir"])
+        programs.setdefault(str(run.parent if run.name.startswith("seed_") else run), []).append(s)
+    walls, rates = [], []
+    for members in programs.values():
+        label = "" if len(programs) == 1 else f" ({_seed_range([m['seed'] for m in members])})"
+        wall = [m["wall_seconds"] for m in members if m["wall_seconds"]]
+        sps = [m["agent_sps"] for m in members if m["agent_sps"]]
+        walls.append(f"{max(wall) / 60 if wall else float('nan'):.1f} min{label}")
+        rates.append(f"{np.median(sps) if sps else float('nan'):,.0f}{label}")
+    return "; ".join(walls), "; ".join(rates)
+
+
+def _seed_range(seeds) -> str:
+    seeds = sorted(seeds)
+    return f"seed {seeds[0]}" if len(seeds) == 1 else f"seeds {seeds[0]}–{seeds[-1]}"
 
 
 def _critic_loss_growth(train: Sequence[Dict[str, Any]]) -> str:

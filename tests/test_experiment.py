@@ -296,6 +296,15 @@ def test_robustness_is_one_number_a_seed_over_the_perturbation_set():
     assert "up_perturbed_best_mjx" in experiment_report.PAIR_METRICS
 
 
+def test_an_arm_trained_in_several_programs_reports_each_programs_wall_clock():
+    seed = lambda k, run, wall, sps: {"seed": k, "run_dir": run, "wall_seconds": wall, "agent_sps": sps}  # noqa: E731
+    two = [seed(0, "/s/k/s0-2/seed_0", 600.0, 3000.0), seed(1, "/s/k/s0-2/seed_1", 600.0, 3000.0),
+           seed(2, "/s/k/s2-1", 300.0, 2000.0)]
+    assert experiment_report._program_figures(two) == ("10.0 min (seeds 0–1); 5.0 min (seed 2)",
+                                                       "3,000 (seeds 0–1); 2,000 (seed 2)")
+    assert experiment_report._program_figures(two[:2]) == ("10.0 min", "3,000")  # one program: no labels
+
+
 def test_a_spec_saved_before_the_annealing_existed_is_the_same_spec(tmp_path):
     from bipedjax.experiment import check_spec
 
