@@ -19,8 +19,9 @@ Three terms are in no table of the paper. feet_air_time and step_length look at 
 touchdowns (a foot touches down when its sole comes within `RewardConfig.touchdown_height` of
 the floor after `min_air_time` in the air). forward_velocity_capped pays v_x only up to
 `RewardConfig.forward_speed_cap`: the paper's v_x terms are linear, so a faster gait always
-earns more, and runs that learn early speed past the res3 line. They are additions to any reward through `RewardConfig.extra_scales` (e.g.
-{"step_length": 10.0}); r1, r2 and r3 stay as printed. One table is not the paper's:
+earns more, and runs that learn early speed past the res3 line. They are additions to any
+reward through `RewardConfig.extra_scales` (e.g. {"step_length": 10.0}); r1, r2 and r3 stay as
+printed. One table is not the paper's:
 
   r1-capped = min(v_x, cap) - 3 y^2 - 50 zhat^2 + 25 Ts/Tf - 0.02 sum(u_{t-1}^2)
 
