@@ -242,7 +242,7 @@ def print_table(rep: Dict[str, Any]) -> None:
         ("episode reward", f"mean {er['mean']:.2f}  median {er['median']:.2f}  std {er['std']:.2f}  "
                            f"min {er['min']:.2f}  max {er['max']:.2f}"),
         ("episode length", f"mean {rep['episode_length']['mean_seconds']:.2f} s, "
-                           f"falls {rep['falls']} of {rep['episodes']}" + _causes_text(rep["fall_causes"])),
+                           f"falls {rep['falls']} of {rep['episodes']}" + _causes_text(rep["fall_causes"], rep["falls"])),
         ("forward", f"distance {rep['forward_distance_mean']:.3f} m, speed {rep['forward_speed_mean']:.3f} m/s"),
         ("lateral drift", f"{rep['lateral_drift_mean']:.3f} m "
                           f"(max deviation {rep['lateral_deviation_max_mean']:.3f} m)"),
@@ -261,9 +261,11 @@ def print_table(rep: Dict[str, Any]) -> None:
         print(f"  {k:<{width}}  {v}")
 
 
-def _causes_text(counts: Dict[str, int]) -> str:
+def _causes_text(counts: Dict[str, int], falls: int) -> str:
     held = [f"{name} {n}" for name, n in counts.items() if n]
-    return f" (ended by: {', '.join(held)})" if held else ""
+    # a fall's last state may break two conditions at once (pitched and too low): counted under each
+    several = "; some broke more than one" if sum(counts.values()) > falls else ""
+    return f" (ended by: {', '.join(held)}{several})" if held else ""
 
 
 def _kinematics_line(k: Dict[str, Any]) -> str:

@@ -242,3 +242,11 @@ def test_per_seed_run_directories(run_dir, evaluate_module, tmp_path):
     assert set(summary["seeds"]) == {"seed_0", "seed_1"}
     for k in range(2):
         assert json.loads((out / f"seed_{k}" / "report.json").read_text())["episodes"] == 1
+
+
+def test_the_fall_line_says_when_a_fall_broke_several_conditions():
+    from bipedjax.eval_report import _causes_text
+
+    assert _causes_text({"roll": 0, "pitch": 5}, 5) == " (ended by: pitch 5)"
+    assert _causes_text({"roll": 1, "pitch": 5}, 5) == " (ended by: roll 1, pitch 5; some broke more than one)"
+    assert _causes_text({"roll": 0, "pitch": 0}, 0) == ""
