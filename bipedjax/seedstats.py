@@ -11,6 +11,7 @@ how many seeds stand behind each figure instead of silently dropping one.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import warnings
 from typing import NamedTuple, Optional, Sequence
@@ -50,6 +51,19 @@ def _rng(seed: int) -> np.random.RandomState:
     return np.random.RandomState(seed)  # rliable takes a numpy RandomState
 
 
+@contextlib.contextmanager
+def _seeded_global_numpy(seed: int):
+    """rliable 1.2's stratified bootstraps draw their resamples from numpy's global generator
+    (`np.random.choice` in `update_indices`), not from the `random_state` they are given: seed it
+    for the call, so that an interval is the same at every collection, and restore it after."""
+    saved = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        yield
+    finally:
+        np.random.set_state(saved)
+
+
 def _finite(values: Sequence[float]) -> np.ndarray:
     x = np.asarray([np.nan if v is None else v for v in values], np.float64)
     return x[np.isfinite(x)]
@@ -73,7 +87,7 @@ def aggregate(values: Sequence[Optional[float]], reps: int = BOOTSTRAP_REPS, see
     def both(scores):
         return np.array([metrics.aggregate_mean(scores), metrics.aggregate_iqm(scores)])
 
-    with warnings.catch_warnings():  # arch's notice about numpy RandomState, which rliable passes it
+    with warnings.catch_warnings(), _seeded_global_numpy(seed):
         warnings.simplefilter("ignore", FutureWarning)
         point, interval = rly.get_interval_estimates({"arm": x[:, None]}, both, reps=reps,
                                                      confidence_interval_size=CONFIDENCE, random_state=_rng(seed))
@@ -89,7 +103,7 @@ def mean_band(per_seed: np.ndarray, reps: int = BOOTSTRAP_REPS, seed: int = 0):
     from rliable import library as rly
 
     x = np.asarray(per_seed, np.float64)
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), _seeded_global_numpy(seed):
         warnings.simplefilter("ignore", FutureWarning)
         warnings.simplefilter("ignore", RuntimeWarning)  # points where no seed has a value yet
         mean = np.nanmean(x, axis=0) if x.size else np.zeros(0)
@@ -113,7 +127,7 @@ def improvement(x_values: Sequence[Optional[float]], y_values: Sequence[Optional
     point = float(metrics.probability_of_improvement(x[:, None], y[:, None]))
     if np.array_equal(np.sort(x), np.sort(y)) or (x.size == 1 and y.size == 1):
         return Improvement(point, (point, point), int(x.size), int(y.size))
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), _seeded_global_numpy(seed):
         warnings.simplefilter("ignore", FutureWarning)
         _, interval = rly.get_interval_estimates({"pair": (x[:, None], y[:, None])},
                                                  metrics.probability_of_improvement, reps=reps,

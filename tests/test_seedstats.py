@@ -54,3 +54,16 @@ def test_nonfinite_seeds_are_counted_not_used():
     assert (a.n, a.n_nonfinite, a.mean) == (2, 2, 2.0)
     empty = seedstats.aggregate([float("nan")])
     assert empty.n == 0 and math.isnan(empty.mean)
+
+
+def test_intervals_are_the_same_at_every_call_and_leave_numpys_global_generator_alone():
+    # rliable's bootstraps draw from numpy's global generator whatever random_state they get
+    x, y = [0.92, 0.96, 0.70, 0.98, 0.52], [0.92, 1.00, 0.90, 0.98, 0.90]
+    np.random.seed(123)
+    before = np.random.get_state()[1].copy()
+    assert len({seedstats.aggregate(x).mean_ci for _ in range(4)}) == 1
+    assert len({seedstats.improvement(x, y).ci for _ in range(4)}) == 1
+    curve = np.array([[0.1, 0.5, 0.9], [0.2, 0.4, 0.7], [0.0, 0.6, 1.0]])
+    bands = [seedstats.mean_band(curve)[1] for _ in range(3)]
+    assert all(np.array_equal(b, bands[0]) for b in bands)
+    np.testing.assert_array_equal(np.random.get_state()[1], before)
