@@ -274,7 +274,7 @@ class DDPG(ActionNoiseExploration):
         network moves by tau towards its online network."""
         actor_params, actor_opt_state, actor_stats = self.actor_step(
             state.actor_params, state.actor_opt_state, self.actor_critic_params(state), batch,
-            state.obs_stats if self.cfg.normalize_observations else None)
+            state.obs_stats)  # None without agent.normalize_observations
         tau = self.cfg.tau
         state = state.replace(
             actor_params=actor_params,

@@ -24,6 +24,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from bipedjax import seedstats
+from bipedjax.checkpoint import SEED_PREFIX
 
 class Metric(NamedTuple):
     key: str
@@ -395,7 +396,7 @@ def _program_figures(seeds) -> Tuple[str, str]:
     programs: Dict[str, list] = {}
     for s in seeds:
         run = Path(s["run_dir"])
-        programs.setdefault(str(run.parent if run.name.startswith("seed_") else run), []).append(s)
+        programs.setdefault(str(run.parent if run.name.startswith(SEED_PREFIX) else run), []).append(s)
     walls, rates = [], []
     for members in programs.values():
         label = "" if len(programs) == 1 else f" ({_seed_range([m['seed'] for m in members])})"

@@ -257,8 +257,8 @@ def test_a_coefficient_the_reward_does_not_read_leaves_the_key():
 
 
 def test_r1_capped_keys_as_r1_with_its_speed_term_swapped_by_extra_scales():
-    """The default reward's name came after its runs (stored as r1 with extra scales): both are
-    one arm, and r1-capped with more scales is r1 with all of them."""
+    """r1-capped's name came after its runs (stored as r1 with extra scales): both are one arm,
+    and r1-capped with more scales is r1 with all of them."""
     exp = _spec()
     key = lambda overrides: arm_key(arm_config(exp, Arm("x", overrides)))  # noqa: E731
     swapped = {"forward_velocity": 0.0, "forward_velocity_capped": 1.0}
