@@ -67,12 +67,19 @@ class ObsStats:
         # a tiny prior count: the first minibatch sets the statistics
         return cls(jnp.full((), 1e-4, jnp.float32), jnp.zeros(obs_size, jnp.float32), jnp.ones(obs_size, jnp.float32))
 
-    def add(self, obs: jax.Array) -> "ObsStats":
-        """With a batch (N, obs_dim) of observations."""
+    def add(self, obs: jax.Array, axis_name: Optional[str] = None) -> "ObsStats":
+        """With a batch (N, obs_dim) of observations; with `axis_name`, the batch is this device's
+        equal share of the global one along that mapped axis, and the global batch's moments are
+        added (every device then holds the same statistics, as with one device)."""
         n = jnp.float32(obs.shape[0])
+        batch_mean, batch_var = jnp.mean(obs, 0), jnp.var(obs, 0)
+        if axis_name is not None:
+            n = n * jax.lax.psum(1.0, axis_name)
+            local_mean, batch_mean = batch_mean, jax.lax.pmean(batch_mean, axis_name)
+            batch_var = jax.lax.pmean(batch_var + jnp.square(local_mean - batch_mean), axis_name)
         total = self.count + n
-        delta = jnp.mean(obs, 0) - self.mean
-        m2 = self.var * self.count + jnp.var(obs, 0) * n + jnp.square(delta) * self.count * n / total
+        delta = batch_mean - self.mean
+        m2 = self.var * self.count + batch_var * n + jnp.square(delta) * self.count * n / total
         return ObsStats(count=total, mean=self.mean + delta * n / total, var=m2 / total)
 
     def normalize(self, obs: jax.Array) -> jax.Array:
@@ -203,7 +210,7 @@ class DDPG(ActionNoiseExploration):
         to the running statistics and normalize them (both obs and next_obs) with them."""
         if not self.cfg.normalize_observations:
             return state, batch
-        stats = state.obs_stats.add(batch.obs)
+        stats = state.obs_stats.add(batch.obs, self.grad_axis)  # data-parallel: the global minibatch's
         return state.replace(obs_stats=stats), batch.replace(obs=stats.normalize(batch.obs),
                                                              next_obs=stats.normalize(batch.next_obs))
 

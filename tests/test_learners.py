@@ -12,8 +12,8 @@ import pytest
 
 from bipedjax import load_policy, trainer
 from bipedjax.config_io import replace_paths
-from bipedjax.learners import LEARNERS, make_learner
-from bipedjax.program import seed_keys
+from bipedjax.learners import LEARNERS
+from bipedjax.program import biped_learner, seed_keys
 from bipedjax.robot import ACTION_SIZE
 from bipedjax.task import OBS_SIZE
 from learner_batches import random_batch
@@ -29,7 +29,7 @@ def _config(ckpt_dir, algo, chunks=2, **train):
 @pytest.mark.parametrize("algo", ALGOS)
 def test_protocol_shapes_ranges_and_finite_metrics(algo, tmp_path):
     config = _config(tmp_path, algo)
-    learner = make_learner(config, OBS_SIZE, ACTION_SIZE)
+    learner = biped_learner(config)  # with the task's mirror maps, as the default's mirror loss needs
     assert learner.name == algo
     state = learner.init(jax.random.PRNGKey(0))
     obs = 3.0 * jax.random.normal(jax.random.PRNGKey(1), (5, OBS_SIZE))
@@ -54,22 +54,25 @@ def test_protocol_shapes_ranges_and_finite_metrics(algo, tmp_path):
     assert any(changed)  # the update moved something (networks, optimizer states, counters)
 
 
+@pytest.mark.parametrize("obs_norm", [False, True], ids=["raw", "obs-norm"])
 @pytest.mark.parametrize("algo", ALGOS)
-def test_data_parallel_updates_match_one_device_on_the_same_global_batch(algo, tmp_path):
+def test_data_parallel_updates_match_one_device_on_the_same_global_batch(algo, obs_norm, tmp_path):
     """Built with grad_axis, a learner on 2 devices, each updating on its half of a minibatch,
     takes the same steps as the learner on 1 device and the whole minibatch: the gradient
     average is its optimizers' first link. To float32 summation order (the mean of two half
     means against one mean): rtol 1e-5. TD3's target smoothing is off here (noise 0), since each
-    device would draw it for its own rows."""
+    device would draw it for its own rows. With observation normalization each device adds the
+    global minibatch's moments, not its half's."""
     from jax.sharding import Mesh, PartitionSpec as P
 
     from bipedjax.devices import AXIS
 
     if jax.device_count() < 2:
         pytest.skip("needs 2 devices (tests/conftest.py gives this process 2 XLA host devices)")
-    config = replace_paths(_config(tmp_path, algo), {"algos.td3.target_noise": 0.0})
-    one = make_learner(config, OBS_SIZE, ACTION_SIZE)
-    split = make_learner(config, OBS_SIZE, ACTION_SIZE, grad_axis=AXIS)
+    config = replace_paths(_config(tmp_path, algo), {"algos.td3.target_noise": 0.0,
+                                                     "agent.normalize_observations": obs_norm})
+    one = biped_learner(config)
+    split = biped_learner(config, grad_axis=AXIS)
     state = one.init(jax.random.PRNGKey(0))
     batch = random_batch(jax.random.PRNGKey(3))
     keys = jax.random.split(jax.random.PRNGKey(4), 4)  # 4 updates: TD3's actor steps twice
