@@ -34,6 +34,7 @@ LEGACY_VALUES = {
     "exploration.env_sigma_range": (),
     "train.lr_anneal_to": 1.0,
     "agent.normalize_observations": False,
+    "agent.actor_mirror_loss": 0.0,
 }
 """Fields added after configs were first saved with checkpoints, and the value that reproduces the
 behaviour from before they existed: a saved config without one reads as that value, not as

@@ -100,13 +100,14 @@ class AgentConfig:
     and `task.mirror_action`; the reward's part that changes sign in the mirror, r2's linear
     v_y, is stored with each transition and flipped), so the critic and actor learn both sides
     of every transition (batch_size must be even). The paper has no mirroring."""
-    actor_mirror_loss: float = 0.0
+    actor_mirror_loss: float = 1.0
     """Weight w of an actor symmetry loss (Yu, Turk & Liu 2018, "Learning Symmetric and Low-Energy
     Locomotion"): w * mean over the minibatch of |mu(mirror(s)) - mirror(mu(s))|^2 is added to the
     actor's loss, so the policy acts in a state's mirror image as the mirror image of its action
     there; a gait with one leg always leading (a skip, a split stance) breaks that. It regularizes
     the policy, where `mirror_batches` adds mirrored data (either works without the other). With
-    `normalize_observations` the mirror image is that of the raw observation, normalized. 0: off."""
+    `normalize_observations` the mirror image is that of the raw observation, normalized. 0: off
+    (before 2026-12-21's default, and in `--preset paper`)."""
     policy_average: float = 0.0
     """Rate rho of a Polyak average of the actor, average <- (1 - rho) average + rho actor after
     every actor update, which is then the run's policy: the in-training evaluation, the best
@@ -114,10 +115,11 @@ class AgentConfig:
     the policy over about 1 / rho actor updates."""
     act_with_average: bool = False
     """Explore with the averaged actor too (needs policy_average > 0), instead of the online one."""
-    normalize_observations: bool = False
+    normalize_observations: bool = True
     """Normalize the observations the actor and critic see by the running mean and std of those
     trained on (every minibatch adds to them; clipped to +-10 std), as FastTD3 and brax do; the
-    statistics are part of the policy (checkpoints, evaluation)."""
+    statistics are part of the policy (checkpoints, evaluation). Off before 2026-12-21's default
+    and in `--preset paper`."""
 
     def validate(self) -> None:
         check(self.algo in LEARNERS, f"agent.algo: unknown algorithm {self.algo!r}; choose one of {', '.join(LEARNERS)}")

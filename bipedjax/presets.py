@@ -22,6 +22,7 @@ PAPER = {
     "agent.critic_layer_norm": False,
     "agent.mirror_batches": False,
     "agent.normalize_observations": False,
+    "agent.actor_mirror_loss": 0.0,
     "agent.actor_lr": 1e-3,
     "agent.critic_lr": 1e-3,
     "agent.actor_l2": 1e-5,

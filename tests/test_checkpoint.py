@@ -37,7 +37,8 @@ def test_round_trip_same_actions(runs):
     policy, config = load_policy(root / "straight" / "seed_1")
     assert config == tiny_config(root / "straight", chunks=2)
     assert policy.step == 2 * CHUNK_STEPS
-    expected = straight.fns.learner.policy(trainer.seed_slice(straight.state.agent.actor_params, 1), obs)
+    learner = straight.fns.learner
+    expected = learner.policy(learner.policy_params(trainer.seed_slice(straight.state.agent, 1)), obs)
     np.testing.assert_array_equal(policy(obs), expected)
     assert policy(obs[0]).shape == (6,)
     np.testing.assert_allclose(policy(obs[0]), expected[0], rtol=1e-6)

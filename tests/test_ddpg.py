@@ -13,7 +13,8 @@ from bipedjax.ddpg import DDPG
 from learner_batches import ACT, N, OBS, random_batch as _batch
 
 KEY = jax.random.PRNGKey(99)  # the update's key (DDPG draws nothing with it)
-CFG = AgentConfig(actor_hidden=(32, 32), critic_hidden=(32, 32), batch_size=N)
+CFG = AgentConfig(actor_hidden=(32, 32), critic_hidden=(32, 32), batch_size=N, normalize_observations=False,
+                  actor_mirror_loss=0.0)  # the learner's own parts; each test turns on what it tests
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,8 @@ from bipedjax.td3 import TD3, first_critic
 from learner_batches import ACT, N, OBS, random_batch as _batch
 from trainer_tiny import tiny_config
 
-CFG = Config(agent=AgentConfig(algo="td3", actor_hidden=(32, 32), critic_hidden=(32, 32), batch_size=N))
+CFG = Config(agent=AgentConfig(algo="td3", actor_hidden=(32, 32), critic_hidden=(32, 32), batch_size=N,
+                              normalize_observations=False, actor_mirror_loss=0.0))
 
 
 def _leaves_equal(a, b):

@@ -66,7 +66,7 @@ def test_projection_equals_the_lu_form_and_keeps_the_mass():
 
 def _learner(critic_lr=3e-4, **c51):
     config = Config(agent=AgentConfig(algo="td3c51", actor_hidden=(32, 32), critic_hidden=(32, 32), batch_size=N,
-                                      critic_lr=critic_lr))
+                                      critic_lr=critic_lr, normalize_observations=False, actor_mirror_loss=0.0))
     return make_learner(replace_paths(config, {f"algos.td3c51.{k}": v for k, v in c51.items()}), OBS, ACT)
 
 
