@@ -13,6 +13,9 @@ learns `updates_per_step` updates of the default minibatch):
   td3_const   TD3 at constant learning rates (`--lr-anneal-to 1`): the default anneals them
               (`bipedjax.learner.scheduled`, one multiply of every Adam step by the scheduled
               fraction), and this line, against `td3`, is what that costs
+  td3_plain   TD3 without observation normalization and the actor mirror loss (the default
+              before 2026-12-21): against `td3`, what the two cost (the statistics' update and
+              the normalization of every minibatch, the actor's second pass on mirrored states)
   td3_cond    TD3 through `update` called in a plain scan: the delay is a `lax.cond` on the
               update count, which under the seed vmap (a batched count) becomes a select that
               computes the actor update at every critic update; the baseline that shows the
@@ -46,15 +49,16 @@ import jax.numpy as jnp  # noqa: E402
 
 from bipedjax import program  # noqa: E402
 from bipedjax.config import Config  # noqa: E402
-from bipedjax.learner import scan_updates  # noqa: E402
+from bipedjax.learner import Mirror, scan_updates  # noqa: E402
 from bipedjax.robot import ACTION_SIZE  # noqa: E402
-from bipedjax.task import OBS_SIZE  # noqa: E402
+from bipedjax.task import OBS_SIZE, mirror_action, mirror_obs  # noqa: E402
 from bipedjax.td3 import TD3  # noqa: E402
 
 NETWORKS = ((400, 300), (256, 256))
 UPDATE_REPLAY_ROWS = 65536  # the fixed random replay the update-only timing samples from
 VARIANTS = (("ddpg", "ddpg", {}), ("td3", "td3", {}),
             ("td3_const", "td3", {"train.lr_anneal_to": 1.0}),  # no scheduled Adam
+            ("td3_plain", "td3", {"agent.normalize_observations": False, "agent.actor_mirror_loss": 0.0}),
             ("td3_cond", "td3", {}), ("td3c51", "td3c51", {}))
 """(line, algorithm, settings over the default config) of every timed learner."""
 
@@ -97,7 +101,8 @@ def measure(hidden: Sequence[int], num_seeds: int, iterations: int, repeats: int
     variants = {}
     for name, algo, settings in VARIANTS:
         cfg = _config(algo, hidden, num_seeds, iterations, quick, settings)
-        learner = TD3WithCond(cfg, OBS_SIZE, ACTION_SIZE) if name == "td3_cond" else program.biped_learner(cfg)
+        learner = (TD3WithCond(cfg, OBS_SIZE, ACTION_SIZE, mirror=Mirror(mirror_obs, mirror_action))
+                   if name == "td3_cond" else program.biped_learner(cfg))
         fns = program.make_train(cfg, learner)
         ts = fns.init(program.seed_keys(cfg))
         compiled, compile_s = common.compile_timed(fns.chunk, ts)
