@@ -334,3 +334,30 @@ def test_every_committed_arm_keeps_the_store_key_it_was_recorded_under():
     for path in results:
         for name, arm in json.loads(path.read_text())["arms"].items():
             assert arm_key(from_dict(arm["config"])) == Path(arm["store"]).name, f"{path.parent.name}: arm {name}"
+
+
+def test_every_committed_spec_keys_its_arms_as_its_report_recorded():
+    """A spec file under benchmarks/experiments/ is relative to the defaults: when a default
+    changes, the specs measured before it must pin the old value (as those of 2026-12-21 pin
+    reward r1, raw observations and no actor mirror loss), or a rerun trains other arms than its
+    report's. Keyed with the report's model path: the key holds it, and a checkout elsewhere has
+    another."""
+    from pathlib import Path
+
+    from bipedjax.config_io import replace_path
+    from bipedjax.experiment import experiment_from_dict
+
+    root = Path(__file__).parent.parent / "benchmarks"
+    checked = 0
+    for spec_path in sorted((root / "experiments").glob("*.json")):
+        spec = json.loads(spec_path.read_text())
+        results = root / "results" / spec["name"] / "results.json"
+        if not results.is_file():  # not collected yet
+            continue
+        exp, recorded = experiment_from_dict(spec), json.loads(results.read_text())["arms"]
+        for arm in exp.arms:
+            stored = recorded[arm.name]
+            config = replace_path(arm_config(exp, arm), "env.model_path", stored["config"]["env"]["model_path"])
+            assert arm_key(config) == Path(stored["store"]).name, f"{spec_path.name}: arm {arm.name}"
+            checked += 1
+    assert checked >= 30
