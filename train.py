@@ -11,6 +11,7 @@
   python train.py --resume ckpt/ --total-steps 4000000   # continue a run (its saved config)
   python train.py --resume ckpt/ --total-steps 4000000 --lr-anneal-to 1   # ... keeping the learning rates constant past 2.0M
   python train.py --preset paper                    # the paper's settings (bipedjax.config.PAPER)
+  python train.py --reward r1 --no-normalize-observations --actor-mirror-loss 0   # the default before 2026-12-21
   python train.py --num-seeds 2 --devices 2         # 2 seeds on 2 devices (CPU: 2 XLA host devices)
   python train.py --devices auto --parallel data    # envs, replay and minibatches split over the devices
   python train.py --resume ckpt/ --devices 1        # resume on another device count

@@ -25,8 +25,8 @@ printed. One table is not the paper's:
 
   r1-capped = min(v_x, cap) - 3 y^2 - 50 zhat^2 + 25 Ts/Tf - 0.02 sum(u_{t-1}^2)
 
-r1 with its speed term capped at `RewardConfig.forward_speed_cap` (`--reward r1-capped`; measured
-in benchmarks/results/walking.md, rows 39 to 41).
+r1 with its speed term capped at `RewardConfig.forward_speed_cap` (`--reward r1-capped`; the
+default reward since 2026-12-21; measured in benchmarks/results/walking.md, rows 39 to 42).
 """
 
 from __future__ import annotations
