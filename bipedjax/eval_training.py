@@ -62,7 +62,9 @@ def rollout_metrics(r: Rollout, gait_cfg: GaitConfig, episode_seconds: float) ->
 
 
 class Evaluator:
-    """`evaluator(actor_params) -> eval/* metrics` for one seed's actor (see the module docstring)."""
+    """`evaluator(policy_params) -> eval/* metrics` for one seed's policy (`learner.policy_params`
+    of its state: with observation normalization the actor and its statistics; see the module
+    docstring)."""
 
     def __init__(self, config: Config, learner: Learner):
         t = config.train
@@ -71,5 +73,5 @@ class Evaluator:
         self.gait_cfg = GaitConfig()
         self.episode_seconds = config.env.episode_seconds
 
-    def __call__(self, actor_params: Any) -> Dict[str, float]:
-        return rollout_metrics(self.rollout(actor_params, self.keys), self.gait_cfg, self.episode_seconds)
+    def __call__(self, policy_params: Any) -> Dict[str, float]:
+        return rollout_metrics(self.rollout(policy_params, self.keys), self.gait_cfg, self.episode_seconds)

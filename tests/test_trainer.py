@@ -165,8 +165,8 @@ def test_evaluation_inside_training_keeps_the_best_checkpoint(tmp_path):
     # the evaluation's episodes are deterministic: the final actor scores the same again
     from bipedjax.eval_training import Evaluator
 
-    actor = trainer.seed_slice(result.state.agent.actor_params, 0)
-    again = Evaluator(config, result.fns.learner)(actor)
+    learner = result.fns.learner
+    again = Evaluator(config, learner)(learner.policy_params(trainer.seed_slice(result.state.agent, 0)))
     assert again == {k: v for k, v in evals[-1].items() if k.startswith("eval/") and k != "eval/best"}
     # evaluate.py takes the best by default, says so, and draws the time-to-walk curve
     import evaluate
