@@ -68,6 +68,7 @@ from bipedjax.config_io import from_dict, replace_path, to_dict
 from bipedjax.env import BipedEnv
 from bipedjax.learners import make_learner
 from bipedjax.replay import Transition
+from bipedjax.rewards import unaliased
 from bipedjax.robot import ACTION_SIZE
 from bipedjax.task import OBS_SIZE
 
@@ -296,8 +297,9 @@ def load_config(run_dir: Path, step: Optional[int] = None) -> Config:
 
 def config_differences(saved: Config, new: Config) -> List[str]:
     """Dotted names of the fields that differ, the resumable TrainConfig fields
-    (`config.RESUME_MAY_DIFFER`) excepted."""
-    a, b = to_dict(saved), to_dict(new)
+    (`config.RESUME_MAY_DIFFER`) excepted. Rewards are compared as `rewards.unaliased` spells
+    them: a run of r1 with the capped speed term in its extra_scales resumes as `r1-capped`."""
+    a, b = (to_dict(dataclasses.replace(c, reward=unaliased(c.reward))) for c in (saved, new))
     for d in (a, b):
         for name in RESUME_MAY_DIFFER:
             d["train"].pop(name, None)

@@ -55,7 +55,7 @@ from bipedjax.config_io import from_dict, replace_path, replace_paths, to_dict
 from bipedjax.eval_report import EvalError, EvalOptions, apply_overrides, evaluate_run, json_safe, write_json
 from bipedjax.gait import GaitConfig
 from bipedjax.presets import preset
-from bipedjax.rewards import R3_UNTUNED, reward_scales
+from bipedjax.rewards import R3_UNTUNED, reward_scales, unaliased
 from bipedjax.eval_stats import summary as reward_summary
 from bipedjax.runlog import read_records, read_training_log
 
@@ -217,21 +217,10 @@ keyed at this value whatever the config says, so a new default for r3's b1..b9 l
 r2 arms, and the default recipe, at their stored keys. Frozen: never edit these values."""
 
 
-KEY_REWARD_ALIASES = {"r1-capped": "r1"}
-"""Reward names added after the store's first arms as another reward's table with some scales
-changed, with that reward: an arm keys as it with the changed scales in its extra_scales, so the
-runs of `r1` with {"forward_velocity": 0, "forward_velocity_capped": 1} (stored before the name
-existed) are the runs of `r1-capped`, which sums the same terms in the same order (tested)."""
-
-
 def _unaliased_reward(config: Config) -> Config:
-    base = KEY_REWARD_ALIASES.get(config.reward.name)
-    if base is None:
-        return config
-    plain = reward_scales(dataclasses.replace(config.reward, name=base, extra_scales={}))
-    scales = reward_scales(config.reward)
-    changed = {term: scale for term, scale in scales.items() if plain.get(term) != scale}
-    return dataclasses.replace(config, reward=dataclasses.replace(config.reward, name=base, extra_scales=changed))
+    # r1-capped keys as r1 with its changed scales (`rewards.unaliased`): its runs stored before
+    # the name existed are its runs
+    return dataclasses.replace(config, reward=unaliased(config.reward))
 
 
 def _key_reward(config: Config, data: Dict[str, Any]) -> None:

@@ -31,6 +31,7 @@ default reward since 2026-12-21; measured in benchmarks/results/walking.md, rows
 
 from __future__ import annotations
 
+import dataclasses
 from types import SimpleNamespace
 from typing import Any, Callable, Dict, NamedTuple
 
@@ -217,6 +218,26 @@ def reward_scales(cfg) -> Dict[str, float]:
     for term, scale in cfg.extra_scales.items():
         table[term] = float(scale)
     return {term: float(scale) for term, scale in table.items()}
+
+
+REWARD_ALIASES = {"r1-capped": "r1"}
+"""Reward names added as another reward's table with some scales changed, with that reward:
+`r1-capped` is r1 with {"forward_velocity": 0, "forward_velocity_capped": 1} in its extra_scales,
+the same terms summed in the same order (tested), which is how its runs were configured before
+the name existed."""
+
+
+def unaliased(cfg):
+    """The same reward spelled as its base table (`REWARD_ALIASES`) with the scales that differ
+    in its extra_scales (a `RewardConfig`; one not named there is returned as it is): the store's
+    keys and a resume's config check read a reward in this form, so that a run configured either
+    way is the one run."""
+    base = REWARD_ALIASES.get(cfg.name)
+    if base is None:
+        return cfg
+    plain = reward_scales(dataclasses.replace(cfg, name=base, extra_scales={}))
+    changed = {term: scale for term, scale in reward_scales(cfg).items() if plain.get(term) != scale}
+    return dataclasses.replace(cfg, name=base, extra_scales=changed)
 
 
 def compute_terms(inputs: RewardInputs) -> Dict[str, jnp.ndarray]:

@@ -157,9 +157,22 @@ def test_capped_speed_term_pays_up_to_the_cap_and_no_more():
     scales = rewards.reward_scales(capped_r1)
     assert scales["forward_velocity"] == 0.0 and scales["forward_velocity_capped"] == 1.0
     # r1-capped is that table, term for term and in the same order (the sum is taken in it, so the
-    # two are the same float sum: the store keys them as one arm, `experiment.KEY_REWARD_ALIASES`)
+    # two are the same float sum: the store keys them as one arm, `rewards.REWARD_ALIASES`)
     assert list(rewards.reward_scales(RewardConfig(name="r1-capped")).items()) == list(scales.items())
     doubled = rewards.reward_scales(RewardConfig(name="r1-capped", r1_forward_velocity=2.0))
     assert doubled["forward_velocity_capped"] == 2.0 and doubled["forward_velocity"] == 0.0
     with pytest.raises(ConfigError, match="reward.forward_speed_cap must be"):
         Config(reward=RewardConfig(forward_speed_cap=0.0)).validate()
+
+
+def test_a_run_of_r1_with_the_capped_term_resumes_as_r1_capped():
+    """Runs configured as r1 with the capped speed term in extra_scales (before the name existed;
+    the default's stored runs) are r1-capped's: a resume at today's default does not refuse them."""
+    from bipedjax.checkpoint import config_differences
+
+    old_spelling = Config(reward=RewardConfig(name="r1", extra_scales={"forward_velocity": 0.0,
+                                                                      "forward_velocity_capped": 1.0}))
+    assert rewards.unaliased(RewardConfig(name="r1-capped")) == old_spelling.reward
+    assert config_differences(old_spelling, Config(reward=RewardConfig(name="r1-capped"))) == []
+    assert config_differences(Config(reward=RewardConfig(name="r1")), Config(reward=RewardConfig(name="r1-capped")))
+    assert config_differences(old_spelling, Config(reward=RewardConfig(name="r1-capped", forward_speed_cap=0.5)))
