@@ -210,7 +210,7 @@ class DDPG(ActionNoiseExploration):
         to the running statistics and normalize them (both obs and next_obs) with them."""
         if not self.cfg.normalize_observations:
             return state, batch
-        stats = state.obs_stats.add(batch.obs, self.grad_axis)  # data-parallel: the global minibatch's
+        stats = state.obs_stats.add(batch.obs, self.grad_axis)  # data-parallel: the global minibatch's moments
         return state.replace(obs_stats=stats), batch.replace(obs=stats.normalize(batch.obs),
                                                              next_obs=stats.normalize(batch.next_obs))
 
