@@ -49,9 +49,9 @@ import jax.numpy as jnp  # noqa: E402
 
 from bipedjax import program  # noqa: E402
 from bipedjax.config import Config  # noqa: E402
-from bipedjax.learner import Mirror, scan_updates  # noqa: E402
+from bipedjax.learner import scan_updates  # noqa: E402
 from bipedjax.robot import ACTION_SIZE  # noqa: E402
-from bipedjax.task import OBS_SIZE, mirror_action, mirror_obs  # noqa: E402
+from bipedjax.task import OBS_SIZE  # noqa: E402
 from bipedjax.td3 import TD3  # noqa: E402
 
 NETWORKS = ((400, 300), (256, 256))
@@ -101,7 +101,7 @@ def measure(hidden: Sequence[int], num_seeds: int, iterations: int, repeats: int
     variants = {}
     for name, algo, settings in VARIANTS:
         cfg = _config(algo, hidden, num_seeds, iterations, quick, settings)
-        learner = (TD3WithCond(cfg, OBS_SIZE, ACTION_SIZE, mirror=Mirror(mirror_obs, mirror_action))
+        learner = (TD3WithCond(cfg, OBS_SIZE, ACTION_SIZE, mirror=program.BIPED_MIRROR)
                    if name == "td3_cond" else program.biped_learner(cfg))
         fns = program.make_train(cfg, learner)
         ts = fns.init(program.seed_keys(cfg))

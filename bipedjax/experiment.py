@@ -217,12 +217,6 @@ keyed at this value whatever the config says, so a new default for r3's b1..b9 l
 r2 arms, and the default recipe, at their stored keys. Frozen: never edit these values."""
 
 
-def _unaliased_reward(config: Config) -> Config:
-    # r1-capped keys as r1 with its changed scales (`rewards.unaliased`): its runs stored before
-    # the name existed are its runs
-    return dataclasses.replace(config, reward=unaliased(config.reward))
-
-
 def _key_reward(config: Config, data: Dict[str, Any]) -> None:
     scales = reward_scales(config.reward)
     for name, keyed in KEY_UNREAD_COEFFICIENTS.items():
@@ -254,7 +248,8 @@ def _spec_config(config: Config) -> Dict[str, Any]:
     """An arm's config as spec.json is compared and as its store key starts: `comparable`, and
     the reward coefficients its reward does not read at their keyed values (a new r3 default must
     not refuse a saved r1 arm's spec, whose runs it cannot change)."""
-    config = _unaliased_reward(config)
+    # r1-capped keys as r1 with its changed scales: its runs stored before the name are its runs
+    config = dataclasses.replace(config, reward=unaliased(config.reward))
     data = comparable(json_safe(to_dict(config)))
     _key_reward(config, data)
     if config.train.lr_anneal_to >= 1.0 or config.train.lr_anneal_start >= config.train.total_steps:

@@ -65,10 +65,14 @@ from bipedjax.robot import ACTION_SIZE
 from bipedjax.task import OBS_SIZE, mirror_action, mirror_obs
 
 
+BIPED_MIRROR = Mirror(mirror_obs, mirror_action)
+"""The biped's left-right mirror maps, as a learner takes them (`agent.actor_mirror_loss`)."""
+
+
 def biped_learner(config: Config, grad_axis: Optional[str] = None) -> Learner:
     """The learner that `config.agent.algo` names, sized for the biped (with `grad_axis`: its
     optimizers average gradients over that mesh axis)."""
-    return make_learner(config, OBS_SIZE, ACTION_SIZE, grad_axis=grad_axis, mirror=Mirror(mirror_obs, mirror_action))
+    return make_learner(config, OBS_SIZE, ACTION_SIZE, grad_axis=grad_axis, mirror=BIPED_MIRROR)
 
 
 @struct.dataclass
