@@ -24,7 +24,8 @@ from bipedjax.td_errors import TOP_SHARES, TDReport, td_report
 
 HEADER = ("| run | step | rows | mean (Q − y)² | median | 99.9th pct | max | "
           + " | ".join(f"top {f:.2%} of rows carry" for f in TOP_SHARES)
-          + " | falls in the top 0.1% (all rows) | Q range | y range | return bound |")
+          + " | falls in the top 0.1% (all rows) | Q range | y range | return bound"
+          + " | max input, top 0.1% (others) | twin gap, top 0.1% (others) |")
 
 
 def row(run: str, r: TDReport) -> str:
@@ -32,7 +33,8 @@ def row(run: str, r: TDReport) -> str:
     shares = " | ".join(f"{r.top_share[f]:.1%}" for f in TOP_SHARES)
     return (f"| {run} | {r.step:,} | {r.rows:,} | {r.mean:.3g} | {r.median:.3g} | {r.p999:.3g} | {r.max:.3g} | "
             f"{shares} | {r.top_done_share:.1%} ({r.done_share:.2%}) | {r.q_range[0]:.4g} … {r.q_range[1]:.4g} | "
-            f"{r.target_range[0]:.4g} … {r.target_range[1]:.4g} | {lo:.4g} … {hi:.4g} |")
+            f"{r.target_range[0]:.4g} … {r.target_range[1]:.4g} | {lo:.4g} … {hi:.4g} | "
+            f"{r.input_extent[0]:.3g} ({r.input_extent[1]:.3g}) | {r.critic_gap[0]:.3g} ({r.critic_gap[1]:.3g}) |")
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:

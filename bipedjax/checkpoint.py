@@ -296,13 +296,14 @@ def load_config(run_dir: Path, step: Optional[int] = None) -> Config:
 
 
 def config_differences(saved: Config, new: Config) -> List[str]:
-    """Dotted names of the fields that differ, the resumable TrainConfig fields
-    (`config.RESUME_MAY_DIFFER`) excepted. Rewards are compared as `rewards.unaliased` spells
-    them: a run of r1 with the capped speed term in its extra_scales resumes as `r1-capped`."""
+    """Dotted names of the fields that differ, the resumable fields (`config.RESUME_MAY_DIFFER`)
+    excepted. Rewards are compared as `rewards.unaliased` spells them: a run of r1
+    with the capped speed term in its extra_scales resumes as `r1-capped`."""
     a, b = (to_dict(dataclasses.replace(c, reward=unaliased(c.reward))) for c in (saved, new))
     for d in (a, b):
-        for name in RESUME_MAY_DIFFER:
-            d["train"].pop(name, None)
+        for path in RESUME_MAY_DIFFER:
+            section, name = path.split(".")
+            d[section].pop(name, None)
 
     def diff(x, y, prefix):
         if isinstance(x, dict) and isinstance(y, dict):

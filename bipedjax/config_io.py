@@ -35,6 +35,8 @@ LEGACY_VALUES = {
     "train.lr_anneal_to": 1.0,
     "agent.normalize_observations": False,
     "agent.actor_mirror_loss": 0.0,
+    "agent.critic_huber_delta": 0.0,
+    "agent.critic_target_range": (),
 }
 """Fields added after configs were first saved with checkpoints, and the value that reproduces the
 behaviour from before they existed: a saved config without one reads as that value, not as

@@ -97,7 +97,7 @@ OBS_CLIP = 10.0
 class CriticStats(NamedTuple):
     """What a critic loss reports besides its value (means over the minibatch)."""
 
-    td_loss: jax.Array  # the TD (or distributional) loss, L2 excluded
+    td_loss: jax.Array  # the mean squared TD error (whatever agent.critic_huber_delta), or C51's cross-entropy
     q_mean: jax.Array  # Q(s, a) of the online critic
     target_mean: jax.Array  # the TD target's (expected) value
 
@@ -219,12 +219,23 @@ class DDPG(ActionNoiseExploration):
         """y = r + gamma (1 - done) Q'(s', mu'(s')): truncations bootstrap, terminations do not."""
         next_action = self.act(state.target_actor_params, batch.next_obs)
         next_q = self.q_value(state.target_critic_params, batch.next_obs, next_action)
-        return batch.reward + self.cfg.discount * (1.0 - batch.done) * next_q  # (N,)
+        return self.bound_target(batch.reward + self.cfg.discount * (1.0 - batch.done) * next_q)  # (N,)
+
+    def bound_target(self, target: jax.Array) -> jax.Array:
+        """The TD target clipped to `agent.critic_target_range` where it is set."""
+        if not self.cfg.critic_target_range:
+            return target
+        low, high = self.cfg.critic_target_range
+        return jnp.clip(target, low, high)
 
     def critic_loss(self, critic_params, target: jax.Array, batch: Transition) -> Tuple[jax.Array, CriticStats]:
         q = self.q_value(critic_params, batch.obs, batch.action)  # (N,)
-        td_loss = jnp.mean(jnp.square(target - q))
-        loss = td_loss + 0.5 * self.cfg.critic_l2 * l2_penalty(critic_params)
+        td_loss = jnp.mean(jnp.square(target - q))  # reported as is, so runs of either loss compare
+        delta = self.cfg.critic_huber_delta
+        # twice optax's Huber loss: the squared error itself within +-delta, 2 delta |e| - delta^2
+        # beyond it, so the L2 term keeps its weight against the TD term
+        fit = td_loss if delta == 0 else 2.0 * jnp.mean(optax.huber_loss(q, target, delta=delta))
+        loss = fit + 0.5 * self.cfg.critic_l2 * l2_penalty(critic_params)
         return loss, CriticStats(td_loss=td_loss, q_mean=jnp.mean(q), target_mean=jnp.mean(target))
 
     @property

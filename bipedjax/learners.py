@@ -20,6 +20,7 @@ imports a learner's module (tests/test_layout.py checks it); the trainer, the ev
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Literal, Optional, Tuple
 
@@ -94,6 +95,21 @@ class AgentConfig:
     critic_layer_norm: bool = False
     """Layer normalization before each ReLU of the critic (a common stabilizer of off-policy
     critics; the paper's critic has none)."""
+    critic_huber_delta: float = 0.0
+    """0: the critic fits the TD target by squared error (the paper). > 0: by a Huber loss of this
+    width (as DQN), scaled to equal the squared error within +-delta and grow linearly beyond,
+    so a few rows with huge errors (a critic diverging in a corner of its inputs, critic_td.md)
+    cannot take over the clipped gradient. The logged critic loss stays the squared error. A
+    resume may change it (`config.RESUME_MAY_DIFFER`). Not for td3c51 (its loss is a
+    cross-entropy)."""
+    critic_target_range: Tuple[float, ...] = ()
+    """(low, high): the critic's TD target is clipped to this range of returns, as td3c51's support
+    [v_min, v_max] bounds its critic; (): unbounded (the paper). Its aim: a floor under a downward
+    spiral that TD3's minimum over its twin critics feeds where they disagree, a corner of rare
+    inputs (near falls, far out in the normalized observations) whose Q sinks far below any
+    return the reward pays (critic_td.md). Set it around the reward's returns (r1-capped's stay within about
+    [-22, 23] on a sound critic, and 0.375 / (1 - gamma) = 37.5 bounds them above). A resume may
+    change it (`config.RESUME_MAY_DIFFER`). Not for td3c51 (its support bounds it already)."""
     mirror_batches: bool = True
     """Use the robot's left-right mirror symmetry: the second half of every minibatch is the
     mirror image of the first half (states, actions and next states mirrored, `task.mirror_obs`
@@ -134,6 +150,16 @@ class AgentConfig:
         check(self.tau <= 1.0, f"agent.tau must be in (0, 1], got {self.tau!r}")
         int_at_least("agent.batch_size", self.batch_size, 1)
         nonnegative("agent.actor_mirror_loss", self.actor_mirror_loss)
+        nonnegative("agent.critic_huber_delta", self.critic_huber_delta)
+        check(self.critic_target_range == () or (
+                  len(self.critic_target_range) == 2 and all(math.isfinite(x) for x in self.critic_target_range)
+                  and self.critic_target_range[0] < self.critic_target_range[1]),
+              f"agent.critic_target_range must be () or (low, high) with finite low < high, got {self.critic_target_range!r}")
+        check(self.critic_target_range == () or self.algo != "td3c51",
+              "agent.critic_target_range is for ddpg and td3; td3c51's support (algos.td3c51.v_min, v_max) bounds its critic")
+        check(self.critic_huber_delta == 0 or self.algo != "td3c51",
+              "agent.critic_huber_delta is for the squared-error critics (ddpg, td3); td3c51's "
+              "critic fits a distribution by cross-entropy")
         nonnegative("agent.policy_average", self.policy_average)
         check(self.policy_average <= 1.0, f"agent.policy_average must be in [0, 1], got {self.policy_average!r}")
         check(not self.act_with_average or self.policy_average > 0,

@@ -5,13 +5,15 @@ turns on) holds every transition the critic trains on. For each stored row this 
 critic target y of the learner's own update (`critic_target`, target policy smoothing drawn
 once) and every critic's Q(s, a), so the logged `losses/critic` (the mean over the minibatch and
 the critics of (Q - y)^2) can be taken apart by row: how much of it a few rows carry, whether
-those rows end in a fall (`done`), and how far Q strays from anything the rewards can add up to.
+those rows end in a fall (`done`), how far Q strays from anything the rewards can add up to, and
+where those rows lie: how far out their inputs are (normalized where the run normalizes) and how
+much the twin critics disagree there, which TD3's minimum turns into a lower target.
 
 Why: on corner-sphere feet the logged critic loss grows from 0.3 at 2.5M agent steps to above
 1,000 at 3.5M while the mean Q stays at 25 (benchmarks/results/walking.md); this is the
 measurement that tells a diverging corner of the critic from a noisy target everywhere.
 
-  report = td_report(run_dir, step)     # TDReport: quantiles, loss shares, Q and target ranges
+  report = td_report(run_dir, step)     # TDReport: quantiles, loss shares, Q and target ranges, where
   python benchmarks/critic_td.py RUN... # one table row per checkpoint that kept its replay
 """
 
@@ -50,6 +52,8 @@ class TDReport(NamedTuple):
     target_range: Tuple[float, float]  # y over the rows
     reward_range: Tuple[float, float]  # r over the rows
     discount: float
+    input_extent: Tuple[float, float]  # median max |observation as the critic sees it|: top 0.1% of rows, the others
+    critic_gap: Tuple[float, float]  # median |Q1 - Q2| of twin critics: top 0.1%, the others (NaN with one critic)
 
     @property
     def return_bound(self) -> Tuple[float, float]:
@@ -77,7 +81,8 @@ def td_report(where: Path, step: int, key: Optional[jax.Array] = None) -> TDRepo
         batch = batch.replace(obs=learner.observe(agent, batch.obs), next_obs=learner.observe(agent, batch.next_obs))
         target = learner.critic_target(agent, batch, key)
         q = critics(batch.obs, batch.action)  # (critics, N)
-        return jnp.mean(jnp.square(q - target), axis=0), q[0], target
+        gap = jnp.abs(q[0] - q[1]) if q.shape[0] > 1 else jnp.full(q.shape[1:], jnp.nan)
+        return jnp.mean(jnp.square(q - target), axis=0), q[0], target, jnp.max(jnp.abs(batch.obs), axis=-1), gap
 
     first = jax.tree.map(lambda x: x[:1], rows)
     if jax.eval_shape(learner.critic_target, agent, first, key).ndim != 1:
@@ -86,10 +91,13 @@ def td_report(where: Path, step: int, key: Optional[jax.Array] = None) -> TDRepo
     n = rows.reward.shape[0]
     parts = [errors(jax.tree.map(lambda x: x[i:i + CHUNK], rows), jax.random.fold_in(key, i))
              for i in range(0, n, CHUNK)]
-    err, q, target = (np.concatenate([np.asarray(p[j]) for p in parts]) for j in range(3))
+    err, q, target, extent, gap = (np.concatenate([np.asarray(p[j]) for p in parts]) for j in range(5))
     order = np.argsort(-err)
     cumulative = np.cumsum(err[order]) / max(err.sum(), 1e-30)
-    top = order[:max(1, n // 1000)]
+    top, others = order[:max(1, n // 1000)], order[max(1, n // 1000):]
+
+    def top_and_others(x):
+        return float(np.median(x[top])), float(np.median(x[others])) if others.size else float("nan")
     done = np.asarray(rows.done) > 0.5
     return TDReport(
         step=step, rows=n, mean=float(err.mean()), median=float(np.median(err)),
@@ -97,4 +105,5 @@ def td_report(where: Path, step: int, key: Optional[jax.Array] = None) -> TDRepo
         top_share={f: float(cumulative[max(1, int(f * n)) - 1]) for f in TOP_SHARES},
         done_share=float(done.mean()), top_done_share=float(done[top].mean()),
         q_range=(float(q.min()), float(q.max())), target_range=(float(target.min()), float(target.max())),
-        reward_range=(float(rows.reward.min()), float(rows.reward.max())), discount=float(config.agent.discount))
+        reward_range=(float(rows.reward.min()), float(rows.reward.max())), discount=float(config.agent.discount),
+        input_extent=top_and_others(extent), critic_gap=top_and_others(gap))

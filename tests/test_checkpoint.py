@@ -88,6 +88,18 @@ def test_a_resume_may_anneal_the_learning_rates(runs, tmp_path):
     assert saved.train.lr_anneal_to == 0.01  # the new checkpoints keep the schedule they ran with
 
 
+def test_a_resume_may_switch_the_critic_to_the_huber_loss(runs, tmp_path):
+    # the loss enters no state: a run saved with the squared error resumes with a Huber loss
+    # (narrow enough here that the tiny run's errors reach past it) and learns differently
+    root, straight, _ = runs
+    shutil.copytree(root / "half", tmp_path / "half")
+    config = tiny_config(tmp_path / "half", chunks=2, resume=str(tmp_path / "half"))
+    switched = trainer.run(replace_path(config, "agent.critic_huber_delta", 1e-3), verbose=False)
+    assert switched.steps == 2 * CHUNK_STEPS
+    assert not _equal_trees(switched.state.agent.critic_params, straight.state.agent.critic_params)
+    assert load_config(tmp_path / "half" / "seed_0").agent.critic_huber_delta == 1e-3
+
+
 def test_annealing_that_starts_at_the_budget_leaves_the_run_bit_for_bit(runs, tmp_path):
     # what lets a schedule past the budget stay out of the runner's keys (`experiment._spec_config`)
     root, straight, _ = runs
@@ -168,6 +180,16 @@ def test_td_report_takes_the_learners_own_critic_loss_apart(runs):
     assert report.mean == pytest.approx(float(metrics["losses/critic"]), rel=1e-4)
     assert report.median <= report.p99 <= report.max and 0 < report.top_share[1e-4] <= report.top_share[1e-2] <= 1
     assert report.reward_range == (float(rows.reward.min()), float(rows.reward.max()))
+    # where the rows lie, recomputed row by row as the report draws them (one chunk, its key)
+    seen = rows.replace(obs=learner.observe(agent, rows.obs), next_obs=learner.observe(agent, rows.next_obs))
+    target = learner.critic_target(agent, seen, jax.random.fold_in(jax.random.PRNGKey(0), 0))
+    q = np.asarray(learner.q_values(agent.critic_params, seen.obs, seen.action))
+    order = np.argsort(-np.mean(np.square(q - np.asarray(target)), axis=0))
+    k = max(1, len(order) // 1000)  # the top 0.1% of rows, at least one
+    top, others = order[:k], order[k:]
+    gap, extent = np.abs(q[0] - q[1]), np.max(np.abs(np.asarray(seen.obs)), axis=-1)
+    assert report.critic_gap == pytest.approx((np.median(gap[top]), np.median(gap[others])), rel=1e-4)
+    assert report.input_extent == pytest.approx((np.median(extent[top]), np.median(extent[others])), rel=1e-5)
     with pytest.raises(CheckpointError, match="holds no replay buffer"):
         td_report(root / "straight" / "seed_0", 2 * CHUNK_STEPS)
 

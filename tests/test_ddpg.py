@@ -94,6 +94,25 @@ def test_l2_is_an_explicit_loss_term(learner):
     np.testing.assert_allclose(float(loss) - float(aux.td_loss), 0.5 * CFG.critic_l2 * kernels, rtol=1e-4)
 
 
+def test_huber_critic_loss_is_the_squared_error_within_delta_and_linear_beyond(learner):
+    state = learner.init(jax.random.PRNGKey(8))
+    batch = _batch(jax.random.PRNGKey(9))
+    q = learner.q_value(state.critic_params, batch.obs, batch.action)
+    error = jnp.where(jnp.arange(N) % 2 == 0, 0.5, -40.0)  # half the rows inside delta, half far out
+    target = q + error
+    huber = DDPG(Config(agent=dataclasses.replace(CFG, critic_huber_delta=1.0)), OBS, ACT)
+    squared, aux = learner.critic_loss(state.critic_params, target, batch)
+    robust, robust_aux = huber.critic_loss(state.critic_params, target, batch)
+    l2 = float(squared) - float(aux.td_loss)
+    np.testing.assert_allclose(float(aux.td_loss), (0.25 + 1600.0) / 2, rtol=1e-4)
+    np.testing.assert_allclose(float(robust_aux.td_loss), float(aux.td_loss), rtol=1e-6)  # it logs the squared error
+    np.testing.assert_allclose(float(robust) - l2, (0.25 + (2 * 40.0 - 1.0)) / 2, rtol=1e-4)
+    with pytest.raises(ValueError, match="critic_huber_delta"):
+        dataclasses.replace(CFG, critic_huber_delta=-1.0).validate()
+    with pytest.raises(ValueError, match="td3c51"):
+        dataclasses.replace(CFG, algo="td3c51", critic_huber_delta=1.0).validate()
+
+
 def test_gradient_clipping_uses_the_global_norm():
     learner = DDPG(Config(agent=dataclasses.replace(CFG, grad_clip=0.5)), OBS, ACT)
     params = learner.init(jax.random.PRNGKey(10)).critic_params

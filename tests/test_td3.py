@@ -1,6 +1,8 @@
 """TD3: clipped double-Q target, target smoothing, twin critics on one target, the delayed actor,
 the grouped `learn`, and a resume that may not switch the algorithm."""
 
+import dataclasses
+
 import jax
 import numpy as np
 import pytest
@@ -60,6 +62,26 @@ def test_target_is_the_minimum_of_the_two_target_critics(learner):
     # and the other way round: the minimum picks critic 2 where it is lower
     swapped = state.replace(target_critic_params=jax.tree.map(lambda x: x[::-1], shifted))
     np.testing.assert_allclose(learner.critic_target(swapped, batch, key), expected, rtol=1e-6)
+
+
+@pytest.mark.parametrize("algo", ["ddpg", "td3"])
+def test_critic_target_range_clips_the_target_and_nothing_else(algo):
+    config = Config(agent=dataclasses.replace(CFG.agent, algo=algo))
+    free = (DDPG if algo == "ddpg" else TD3)(config, OBS, ACT)
+    state = free.init(jax.random.PRNGKey(1))
+    batch = _batch(jax.random.PRNGKey(2))
+    key = jax.random.PRNGKey(3)
+    target = np.asarray(free.critic_target(state, batch, key))
+    low, high = np.percentile(target, [25, 75])  # a range half the rows fall outside of
+    bounded = (DDPG if algo == "ddpg" else TD3)(
+        Config(agent=dataclasses.replace(config.agent, critic_target_range=(float(low), float(high)))), OBS, ACT)
+    np.testing.assert_allclose(bounded.critic_target(state, batch, key), np.clip(target, low, high), rtol=1e-6)
+    assert np.mean((target < low) | (target > high)) >= 0.4
+    for bad in ((1.0,), (2.0, 1.0), (0.0, float("inf"))):
+        with pytest.raises(ConfigError, match="critic_target_range"):
+            dataclasses.replace(config.agent, critic_target_range=bad).validate()
+    with pytest.raises(ConfigError, match="td3c51"):
+        dataclasses.replace(config.agent, algo="td3c51", critic_target_range=(-1.0, 1.0)).validate()
 
 
 def test_smoothing_noise_is_clipped_and_actions_stay_in_range():
