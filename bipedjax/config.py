@@ -459,8 +459,8 @@ SCHEDULE_FIELDS = ("lr_anneal_to", "lr_anneal_start", "lr_anneal_steps")
 """TrainConfig fields of the learning-rate schedule: they enter the program, but they plan the
 steps ahead, so a resume may change them."""
 AGENT_RESUME_FIELDS = ("critic_huber_delta", "critic_target_range")
-"""AgentConfig fields of the critic's loss and target: no state depends on them, so a resume may change
-them (an experiment that switches a run's loss at a checkpoint)."""
+"""AgentConfig fields of the critic's loss and target: no state depends on them, so a resume may
+change them (an experiment that switches a run's critic update at a checkpoint)."""
 RESUME_MAY_DIFFER = (tuple(f"train.{name}" for name in HOST_FIELDS if name != "seed")
                      + tuple(f"train.{name}" for name in LAYOUT_FIELDS + SCHEDULE_FIELDS)
                      + tuple(f"agent.{name}" for name in AGENT_RESUME_FIELDS))

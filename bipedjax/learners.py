@@ -107,9 +107,10 @@ class AgentConfig:
     [v_min, v_max] bounds its critic; (): unbounded (the paper). Its aim: a floor under a downward
     spiral that TD3's minimum over its twin critics feeds where they disagree, a corner of rare
     inputs (near falls, far out in the normalized observations) whose Q sinks far below any
-    return the reward pays (critic_td.md). Set it around the reward's returns (r1-capped's stay within about
-    [-22, 23] on a sound critic, and 0.375 / (1 - gamma) = 37.5 bounds them above). A resume may
-    change it (`config.RESUME_MAY_DIFFER`). Not for td3c51 (its support bounds it already)."""
+    return the reward pays (critic_td.md). Set it around the reward's returns: r1-capped's stay
+    within about [-51, 23] on a sound critic, and 0.375 / (1 - gamma) = 37.5 bounds them above;
+    another reward has other returns. A resume may change it (`config.RESUME_MAY_DIFFER`). Not
+    for td3c51 (its support bounds it already)."""
     mirror_batches: bool = True
     """Use the robot's left-right mirror symmetry: the second half of every minibatch is the
     mirror image of the first half (states, actions and next states mirrored, `task.mirror_obs`
@@ -151,12 +152,12 @@ class AgentConfig:
         int_at_least("agent.batch_size", self.batch_size, 1)
         nonnegative("agent.actor_mirror_loss", self.actor_mirror_loss)
         nonnegative("agent.critic_huber_delta", self.critic_huber_delta)
-        check(self.critic_target_range == () or (
-                  len(self.critic_target_range) == 2 and all(math.isfinite(x) for x in self.critic_target_range)
-                  and self.critic_target_range[0] < self.critic_target_range[1]),
-              f"agent.critic_target_range must be () or (low, high) with finite low < high, got {self.critic_target_range!r}")
-        check(self.critic_target_range == () or self.algo != "td3c51",
-              "agent.critic_target_range is for ddpg and td3; td3c51's support (algos.td3c51.v_min, v_max) bounds its critic")
+        bound = self.critic_target_range
+        check(bound == () or (len(bound) == 2 and all(math.isfinite(x) for x in bound) and bound[0] < bound[1]),
+              f"agent.critic_target_range must be () or (low, high) with finite low < high, got {bound!r}")
+        check(bound == () or self.algo != "td3c51",
+              "agent.critic_target_range is for ddpg and td3; td3c51's support (algos.td3c51.v_min, "
+              "v_max) bounds its critic")
         check(self.critic_huber_delta == 0 or self.algo != "td3c51",
               "agent.critic_huber_delta is for the squared-error critics (ddpg, td3); td3c51's "
               "critic fits a distribution by cross-entropy")

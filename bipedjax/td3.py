@@ -111,7 +111,8 @@ class TD3(DDPG):
     def _target(self, state: AgentState, batch: Transition, key: jax.Array):
         next_action = self.smoothed_target_action(state.target_actor_params, batch.next_obs, key)
         next_q = self.q_values(state.target_critic_params, batch.next_obs, next_action)  # (2, N)
-        target = self.bound_target(batch.reward + self.cfg.discount * (1.0 - batch.done) * jnp.min(next_q, axis=0))  # (N,)
+        target = batch.reward + self.cfg.discount * (1.0 - batch.done) * jnp.min(next_q, axis=0)
+        target = self.bound_target(target)  # (N,)
         gap = jnp.mean(jnp.abs(next_q[0] - next_q[1]))  # how much the minimum takes off
         return target, gap
 

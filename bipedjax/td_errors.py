@@ -98,6 +98,7 @@ def td_report(where: Path, step: int, key: Optional[jax.Array] = None) -> TDRepo
 
     def top_and_others(x):
         return float(np.median(x[top])), float(np.median(x[others])) if others.size else float("nan")
+
     done = np.asarray(rows.done) > 0.5
     return TDReport(
         step=step, rows=n, mean=float(err.mean()), median=float(np.median(err)),
