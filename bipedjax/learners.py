@@ -155,12 +155,6 @@ class AgentConfig:
         bound = self.critic_target_range
         check(bound == () or (len(bound) == 2 and all(math.isfinite(x) for x in bound) and bound[0] < bound[1]),
               f"agent.critic_target_range must be () or (low, high) with finite low < high, got {bound!r}")
-        check(bound == () or self.algo != "td3c51",
-              "agent.critic_target_range is for ddpg and td3; td3c51's support (algos.td3c51.v_min, "
-              "v_max) bounds its critic")
-        check(self.critic_huber_delta == 0 or self.algo != "td3c51",
-              "agent.critic_huber_delta is for the squared-error critics (ddpg, td3); td3c51's "
-              "critic fits a distribution by cross-entropy")
         nonnegative("agent.policy_average", self.policy_average)
         check(self.policy_average <= 1.0, f"agent.policy_average must be in [0, 1], got {self.policy_average!r}")
         check(not self.act_with_average or self.policy_average > 0,

@@ -89,6 +89,17 @@ class TD3C51(TD3):
         self.support = jnp.linspace(self.c51.v_min, self.c51.v_max, self.c51.num_atoms, dtype=jnp.float32)  # (A,)
         super().__init__(config, obs_size, action_size, grad_axis, mirror)
 
+    @classmethod
+    def check_config(cls, config) -> None:
+        super().check_config(config)
+        agent = config.agent
+        check(agent.critic_target_range == (),
+              "agent.critic_target_range is for ddpg and td3; td3c51's support (algos.td3c51.v_min, "
+              "v_max) bounds its critic")
+        check(agent.critic_huber_delta == 0,
+              "agent.critic_huber_delta is for the squared-error critics (ddpg, td3); td3c51's "
+              "critic fits a distribution by cross-entropy")
+
     def make_networks(self):
         return make_networks(self.cfg, self.action_size, critic_outputs=self.c51.num_atoms)
 

@@ -110,7 +110,7 @@ def test_huber_critic_loss_is_the_squared_error_within_delta_and_linear_beyond(l
     with pytest.raises(ValueError, match="critic_huber_delta"):
         dataclasses.replace(CFG, critic_huber_delta=-1.0).validate()
     with pytest.raises(ValueError, match="td3c51"):
-        dataclasses.replace(CFG, algo="td3c51", critic_huber_delta=1.0).validate()
+        Config(agent=dataclasses.replace(CFG, algo="td3c51", critic_huber_delta=1.0)).validate()  # td3c51 refuses it
 
 
 def test_gradient_clipping_uses_the_global_norm():

@@ -81,7 +81,7 @@ def test_critic_target_range_clips_the_target_and_nothing_else(algo):
         with pytest.raises(ConfigError, match="critic_target_range"):
             dataclasses.replace(config.agent, critic_target_range=bad).validate()
     with pytest.raises(ConfigError, match="td3c51"):
-        dataclasses.replace(config.agent, algo="td3c51", critic_target_range=(-1.0, 1.0)).validate()
+        Config(agent=dataclasses.replace(config.agent, algo="td3c51", critic_target_range=(-1.0, 1.0))).validate()
 
 
 def test_smoothing_noise_is_clipped_and_actions_stay_in_range():
