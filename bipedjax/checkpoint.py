@@ -66,7 +66,7 @@ from bipedjax import devices
 from bipedjax.config import DEFAULT_MODEL_PATH, RESUME_MAY_DIFFER, Config, ConfigError
 from bipedjax.config_io import from_dict, replace_path, to_dict
 from bipedjax.env import BipedEnv
-from bipedjax.learners import make_learner
+from bipedjax.program import biped_learner
 from bipedjax.replay import Transition
 from bipedjax.rewards import unaliased
 from bipedjax.robot import ACTION_SIZE
@@ -484,10 +484,11 @@ def load_policy(ckpt_dir, step: Union[int, str, None] = None) -> Tuple[Policy, C
 
 def load_learner_state(where: Path, step: int, config: Config) -> Tuple[Any, Any]:
     """(learner, its saved state) of checkpoint `step` in run directory `where`: the saved learner
-    state read into the learner's own state structure (`make_learner(config).init`'s), onto this
+    state read into the learner's own state structure (`bipedjax.program.biped_learner(config)
+    .init`'s; the learner has the mirror maps, so it can update as the run did), onto this
     process's first device whatever devices the saving run used."""
     state = _restore(where, step, state=ocp.args.StandardRestore(_saved_abstract(where, step, "state"))).state
-    learner = make_learner(config, OBS_SIZE, ACTION_SIZE)
+    learner = biped_learner(config)  # the run's own learner, mirror maps included (its actor update needs them)
     try:
         agent = _as_structure(jax.eval_shape(learner.init, jax.random.PRNGKey(0)), state["agent"])
     except (KeyError, IndexError, TypeError, ValueError) as err:

@@ -178,6 +178,10 @@ def test_td_report_takes_the_learners_own_critic_loss_apart(runs):
     # one chunk of rows: the report's smoothing noise is drawn with fold_in(PRNGKey(0), 0)
     _, metrics = learner.critic_update(agent, rows, jax.random.fold_in(jax.random.PRNGKey(0), 0))
     assert report.mean == pytest.approx(float(metrics["losses/critic"]), rel=1e-4)
+    # the learner is the run's own, mirror maps included: its actor update (the mirror loss) runs
+    assert learner.cfg.actor_mirror_loss > 0
+    _, actor_metrics = learner.actor_update(*learner.prepare(agent, rows))
+    assert np.isfinite(float(actor_metrics["losses/actor_mirror"]))
     assert report.median <= report.p99 <= report.max and 0 < report.top_share[1e-4] <= report.top_share[1e-2] <= 1
     assert report.reward_range == (float(rows.reward.min()), float(rows.reward.max()))
     # where the rows lie, recomputed row by row as the report draws them (one chunk, its key)
