@@ -31,7 +31,7 @@ plain JSON. Zero-size arrays (unused MJX fields) are not stored (orbax refuses t
 `restore_run` recreates them from the template.
 
 `load_policy(run_dir, step=None) -> (policy, config)`: `policy(obs)` is the jitted deterministic
-policy of the run's learner (`bipedjax.learners.make_learner`) for one observation (29,) or a
+policy of the run's learner (`bipedjax.program.biped_learner`) for one observation (29,) or a
 batch (N, 29), returning actions in [-1, 1]; `config` is the
 `Config` rebuilt from the JSON. `step` is "best" (the best/ checkpoint), "latest", a step number,
 or None: the best checkpoint when the run has one, else the latest; `policy.which` says which.
@@ -69,8 +69,6 @@ from bipedjax.env import BipedEnv
 from bipedjax.program import biped_learner
 from bipedjax.replay import Transition
 from bipedjax.rewards import unaliased
-from bipedjax.robot import ACTION_SIZE
-from bipedjax.task import OBS_SIZE
 
 logging.getLogger("absl").setLevel(logging.ERROR)  # orbax's absl warnings about read-only dirs etc.
 
@@ -467,7 +465,7 @@ def load_policy(ckpt_dir, step: Union[int, str, None] = None) -> Tuple[Policy, C
     the latest; or `step` ("best", "latest" or a step number).
 
     The policy is whatever the run's learner says it is: the saved learner state is read into
-    the learner's own state structure (`make_learner(config).init`'s), and the policy is its
+    the learner's own state structure (`biped_learner(config).init`'s), and the policy is its
     `policy` on its `policy_params`; nothing here names a learner's parameters.
 
     Raises CheckpointError (a ValueError) naming the directory when it is missing, empty, holds
