@@ -138,12 +138,13 @@ class RewardConfig:
     The paper gives r1's numbers; k1..k9 and b1..b9 are not given, the defaults below are ours.
     """
 
-    name: RewardName = "r1-capped"
+    name: RewardName = "r1-swing"
     """Which reward: r1 (Heess et al., Eq. 10; the MathWorks example's), r2 (Eq. 11), r3 (the
     paper's proposal, Eq. 12; `--preset paper`), r3-untuned (r3 with this project's b1..b9
-    before they were tuned, `bipedjax.rewards.R3_UNTUNED`; the b fields do not apply to it) or
+    before they were tuned, `bipedjax.rewards.R3_UNTUNED`; the b fields do not apply to it),
     r1-capped (r1 with its v_x term capped at `forward_speed_cap`: a faster gait earns no more;
-    the default since 2026-12-21, r1 before)."""
+    r1 was the default before it) or r1-swing (r1-capped plus the swing-phase term feet_air_time
+    at scale 5, `bipedjax.rewards.SWING_AIR_TIME_SCALE`: the default, r1-capped before it)."""
 
     # r1 = v_x - 3 y^2 - 50 zhat^2 + 25 Ts/Tf - 0.02 sum(u_{t-1}^2), as printed.
     r1_forward_velocity: float = 1.0

@@ -392,9 +392,11 @@ def _record_revision(run_root: Path, what: str) -> None:
 
 
 def training_revisions(run_dir: Path) -> List[Dict[str, Any]]:
-    """The starts and resumes of the run holding `run_dir` (a seed's directory), oldest first."""
-    path = Path(run_dir).parent / REVISIONS
-    if not path.is_file():
+    """The starts and resumes of the run holding `run_dir` (a seed's directory), oldest first.
+    A run of one seed has no seed directories: its seed's directory is the run's root."""
+    run_dir = Path(run_dir)
+    path = next((d / REVISIONS for d in (run_dir, run_dir.parent) if (d / REVISIONS).is_file()), None)
+    if path is None:
         return []
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 

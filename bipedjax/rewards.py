@@ -21,12 +21,16 @@ the floor after `min_air_time` in the air). forward_velocity_capped pays v_x onl
 `RewardConfig.forward_speed_cap`: the paper's v_x terms are linear, so a faster gait always
 earns more, and runs that learn early speed past the res3 line. They are additions to any
 reward through `RewardConfig.extra_scales` (e.g. {"step_length": 10.0}); r1, r2 and r3 stay as
-printed. One table is not the paper's:
+printed. Two tables are not the paper's:
 
   r1-capped = min(v_x, cap) - 3 y^2 - 50 zhat^2 + 25 Ts/Tf - 0.02 sum(u_{t-1}^2)
+  r1-swing  = r1-capped + 5 feet_air_time
 
-r1 with its speed term capped at `RewardConfig.forward_speed_cap` (`--reward r1-capped`; the
-default reward since 2026-12-21; measured in benchmarks/results/walking.md, rows 39 to 42).
+r1-capped is r1 with its speed term capped at `RewardConfig.forward_speed_cap` (`--reward
+r1-capped`; the default reward from 2026-12-21 until r1-swing; walking.md rows 39 to 42).
+r1-swing adds the paper's swing-phase strategy to it: each touchdown pays 5 x the foot's time in
+the air beyond `air_time_target` (`--reward r1-swing`, the default reward since 2026-12-21, r1-capped before;
+walking.md rows 49 to 51).
 """
 
 from __future__ import annotations
@@ -169,6 +173,18 @@ def _r1_capped(c) -> Dict[str, float]:
     return {**_r1(c), "forward_velocity": 0.0, "forward_velocity_capped": c.r1_forward_velocity}
 
 
+SWING_AIR_TIME_SCALE = 5.0
+"""r1-swing's scale on feet_air_time (walking.md row 49 sizes it: the split stance and the walk
+differ by about 0.013 in that term per step, 0.065 at this scale, against 0.15-0.30 of reward
+per step). Another scale is `extra_scales {"feet_air_time": s}`, which replaces this one."""
+
+
+def _r1_swing(c) -> Dict[str, float]:
+    # r1-capped's table with feet_air_time appended last, as r1-capped with extra_scales
+    # {"feet_air_time": 5} orders it: the two sum bit for bit alike, so its stored runs are its runs
+    return {**_r1_capped(c), "feet_air_time": SWING_AIR_TIME_SCALE}
+
+
 def _r2(c) -> Dict[str, float]:
     return {
         "forward_velocity": c.k1,
@@ -206,7 +222,8 @@ def _r3_untuned(c) -> Dict[str, float]:
 
 
 REWARD_TABLES: Dict[str, Callable[[Any], Dict[str, float]]] = {"r1": _r1, "r2": _r2, "r3": _r3,
-                                                               "r3-untuned": _r3_untuned, "r1-capped": _r1_capped}
+                                                               "r3-untuned": _r3_untuned, "r1-capped": _r1_capped,
+                                                               "r1-swing": _r1_swing}
 """The rewards by name: each maps a `RewardConfig`'s coefficients to its signed scale table.
 `bipedjax.config` takes the reward names from here."""
 
@@ -220,11 +237,12 @@ def reward_scales(cfg) -> Dict[str, float]:
     return {term: float(scale) for term, scale in table.items()}
 
 
-REWARD_ALIASES = {"r1-capped": "r1"}
+REWARD_ALIASES = {"r1-capped": "r1", "r1-swing": "r1"}
 """Reward names added as another reward's table with some scales changed, with that reward:
-`r1-capped` is r1 with {"forward_velocity": 0, "forward_velocity_capped": 1} in its extra_scales,
-the same terms summed in the same order (tested), which is how its runs were configured before
-the name existed."""
+`r1-capped` is r1 with {"forward_velocity": 0, "forward_velocity_capped": 1} in its extra_scales
+and `r1-swing` r1 with {"forward_velocity": 0, "forward_velocity_capped": 1, "feet_air_time": 5},
+the same terms summed in the same order (tested), which is how their runs were configured before
+the names existed."""
 
 
 def unaliased(cfg):

@@ -98,6 +98,22 @@ def test_results_hold_every_seed_and_its_evaluations(tiny_run):
     assert [r["event"] for r in saved["arms"]["b"]["seeds"][0]["trained_by"]] == ["start", "start"]
 
 
+def test_training_revisions_are_found_for_a_run_of_one_seed_and_of_several(tmp_path):
+    """A run of several seeds keeps its revisions beside its seed directories; a run of one seed
+    (the runner's odd seed) is its seed's directory and keeps them inside it."""
+    from bipedjax.experiment import REVISIONS, training_revisions
+
+    line = lambda commit: json.dumps({"event": "start", "commit": commit, "dirty": False}) + "\n"  # noqa: E731
+    several, one = tmp_path / "s0-2", tmp_path / "s4-1"
+    (several / "seed_0").mkdir(parents=True)
+    one.mkdir()
+    (several / REVISIONS).write_text(line("a" * 40))
+    (one / REVISIONS).write_text(line("b" * 40) + line("c" * 40))
+    assert [r["commit"][0] for r in training_revisions(several / "seed_0")] == ["a"]
+    assert [r["commit"][0] for r in training_revisions(one)] == ["b", "c"]
+    assert training_revisions(tmp_path / "s6-1") == []
+
+
 @pytest.mark.e2e
 def test_report_has_intervals_pairs_and_figures(tiny_run, tmp_path):
     _, _, results, _ = tiny_run
@@ -269,6 +285,10 @@ def test_r1_capped_keys_as_r1_with_its_speed_term_swapped_by_extra_scales():
         key({"reward.name": "r1", "reward.extra_scales": {**swapped, "forward_velocity_capped": 2.0}})
     assert key({"reward.name": "r1-capped"}) != key({"reward.name": "r1"})
     assert key({"reward.name": "r1-capped", "reward.forward_speed_cap": 0.5}) != key({"reward.name": "r1-capped"})
+    # r1-swing, the default after r1-capped, keys as r1-capped with the swing-phase term: the
+    # feet-air-time experiments' stored runs are the default's
+    swing = {"reward.name": "r1-capped", "reward.extra_scales": {"feet_air_time": 5.0}}
+    assert key({}) == key({"reward.name": "r1-swing"}) == key(swing) != key({"reward.name": "r1-capped"})
 
 
 def test_a_saved_spec_differing_in_an_unread_coefficient_is_the_same_spec(tmp_path):

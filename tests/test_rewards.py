@@ -176,3 +176,20 @@ def test_a_run_of_r1_with_the_capped_term_resumes_as_r1_capped():
     assert config_differences(old_spelling, Config(reward=RewardConfig(name="r1-capped"))) == []
     assert config_differences(Config(reward=RewardConfig(name="r1")), Config(reward=RewardConfig(name="r1-capped")))
     assert config_differences(old_spelling, Config(reward=RewardConfig(name="r1-capped", forward_speed_cap=0.5)))
+
+
+def test_r1_swing_is_r1_capped_with_the_swing_phase_term_its_runs_were_stored_as():
+    """r1-swing's runs were trained as r1-capped with extra_scales {"feet_air_time": 5} (the
+    feet-air-time experiments): the same terms in the same order, so the same float sum, and a
+    run of either spelling resumes as the other."""
+    from bipedjax.checkpoint import config_differences
+
+    old_spelling = RewardConfig(name="r1-capped", extra_scales={"feet_air_time": 5.0})
+    swing = rewards.reward_scales(RewardConfig(name="r1-swing"))
+    assert list(swing.items()) == list(rewards.reward_scales(old_spelling).items())
+    assert swing["feet_air_time"] == rewards.SWING_AIR_TIME_SCALE == 5.0 and swing["forward_velocity"] == 0.0
+    assert rewards.unaliased(RewardConfig(name="r1-swing")) == rewards.unaliased(old_spelling)
+    assert config_differences(Config(reward=old_spelling), Config(reward=RewardConfig(name="r1-swing"))) == []
+    assert config_differences(Config(reward=RewardConfig(name="r1-capped")), Config(reward=RewardConfig(name="r1-swing")))
+    # another scale on the term replaces r1-swing's
+    assert rewards.reward_scales(RewardConfig(name="r1-swing", extra_scales={"feet_air_time": 2.0}))["feet_air_time"] == 2.0
