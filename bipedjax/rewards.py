@@ -29,8 +29,8 @@ printed. Two tables are not the paper's:
 r1-capped is r1 with its speed term capped at `RewardConfig.forward_speed_cap` (`--reward
 r1-capped`; the default reward from 2026-12-21 until r1-swing; walking.md rows 39 to 42).
 r1-swing adds the paper's swing-phase strategy to it: each touchdown pays 5 x the foot's time in
-the air beyond `air_time_target` (`--reward r1-swing`, the default reward since 2026-12-21, r1-capped before;
-walking.md rows 49 to 51).
+the air beyond `air_time_target` (`--reward r1-swing`, the default reward since 2026-12-21,
+r1-capped before; walking.md rows 49 to 51).
 """
 
 from __future__ import annotations
