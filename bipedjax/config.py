@@ -142,6 +142,7 @@ class RewardConfig:
     """Which reward: r1 (Heess et al., Eq. 10; the MathWorks example's), r2 (Eq. 11), r3 (the
     paper's proposal, Eq. 12; `--preset paper`), r3-untuned (r3 with this project's b1..b9
     before they were tuned, `bipedjax.rewards.R3_UNTUNED`; the b fields do not apply to it),
+    r3-uncapped (r3 with b1 on v_x as printed, whatever `r3_speed_capped` says),
     r1-capped (r1 with its v_x term capped at `forward_speed_cap`: a faster gait earns no more;
     r1 was the default before it) or r1-swing (r1-capped plus the swing-phase term feet_air_time
     at scale 5, `bipedjax.rewards.SWING_AIR_TIME_SCALE`: the default, r1-capped before it)."""
@@ -206,6 +207,10 @@ class RewardConfig:
     """r3: weight of |zddot|, the torso's vertical acceleration in m/s^2 (finite difference over Ts)."""
     b9: float = 0.01
     """r3: weight of the sum of squared current actions (normalized torques u/3 N m)."""
+    r3_speed_capped: bool = True
+    """r3: b1 weighs forward_velocity_capped, v_x up to `forward_speed_cap`, instead of v_x (kept in
+    the table at scale 0, logged). On since 2026-12-21: r3 held its walk only so (walking.md rows
+    48 and 53; r3-capped-n3); off is r3 as printed, also the reward r3-uncapped."""
 
     touchdown_height: float = 0.001
     """Feet touch the ground when their sole is below this height, in metres (for the opt-in
@@ -227,8 +232,9 @@ class RewardConfig:
     def validate(self) -> None:
         check(self.name in REWARD_NAMES, f"reward.name: unknown reward {self.name!r}; choose one of {', '.join(REWARD_NAMES)}")
         for f in dataclasses.fields(self):
-            if f.name not in ("name", "extra_scales"):
+            if f.name not in ("name", "extra_scales", "r3_speed_capped"):
                 finite(f"reward.{f.name}", getattr(self, f.name))
+        check(isinstance(self.r3_speed_capped, bool), f"reward.r3_speed_capped must be true or false, got {self.r3_speed_capped!r}")
         for name in ("touchdown_height", "min_air_time", "air_time_target"):
             nonnegative(f"reward.{name}", getattr(self, name))
         positive("reward.forward_speed_cap", self.forward_speed_cap)

@@ -31,6 +31,10 @@ r1-capped`; the default reward from 2026-12-21 until r1-swing; walking.md rows 3
 r1-swing adds the paper's swing-phase strategy to it: each touchdown pays 5 x the foot's time in
 the air beyond `air_time_target` (`--reward r1-swing`, the default reward since 2026-12-21,
 r1-capped before; walking.md rows 49 to 51).
+
+r3's b1 weighs the capped speed term, not v_x (`RewardConfig.r3_speed_capped`, since 2026-12-21;
+walking.md rows 48 and 53); r3 as printed, b1 v_x with the same b1..b9, is the reward
+`r3-uncapped`.
 """
 
 from __future__ import annotations
@@ -199,8 +203,8 @@ def _r2(c) -> Dict[str, float]:
     }
 
 
-def _r3(c) -> Dict[str, float]:
-    return {
+def _r3_table(c, speed_capped: bool) -> Dict[str, float]:
+    table = {
         "forward_velocity": c.b1,
         "lateral_velocity_sq": -c.b2,
         "vertical_velocity_sq": -c.b3,
@@ -210,6 +214,20 @@ def _r3(c) -> Dict[str, float]:
         "vertical_accel_abs": -c.b8,
         "torque_effort": -c.b9,
     }
+    if speed_capped:
+        # b1 moves to the capped term, v_x kept in place at scale 0 and the capped term appended: the
+        # same terms in the same order as r3 with extra_scales {"forward_velocity": 0,
+        # "forward_velocity_capped": b1}, as the r3-capped experiments' stored runs were trained
+        table.update(forward_velocity=0.0, forward_velocity_capped=c.b1)
+    return table
+
+
+def _r3(c) -> Dict[str, float]:
+    return _r3_table(c, c.r3_speed_capped)
+
+
+def _r3_uncapped(c) -> Dict[str, float]:
+    return _r3_table(c, False)  # RewardConfig.r3_speed_capped does not apply to it
 
 
 R3_UNTUNED = {"b1": 1.0, "b2": 1.0, "b3": 1.0, "b4": 1.0, "b5": 1.0, "b6": 1.0, "b7": 1.0, "b8": 0.01, "b9": 0.02}
@@ -218,10 +236,11 @@ kept as the reward `r3-untuned`; the sweep's vector is `RewardConfig`'s default 
 
 
 def _r3_untuned(c) -> Dict[str, float]:
-    return _r3(SimpleNamespace(**R3_UNTUNED))  # the b fields of the config do not apply to it
+    return _r3_table(SimpleNamespace(**R3_UNTUNED), False)  # the b fields of the config do not apply to it
 
 
 REWARD_TABLES: Dict[str, Callable[[Any], Dict[str, float]]] = {"r1": _r1, "r2": _r2, "r3": _r3,
+                                                               "r3-uncapped": _r3_uncapped,
                                                                "r3-untuned": _r3_untuned, "r1-capped": _r1_capped,
                                                                "r1-swing": _r1_swing}
 """The rewards by name: each maps a `RewardConfig`'s coefficients to its signed scale table.
@@ -249,7 +268,17 @@ def unaliased(cfg):
     """The same reward spelled as its base table (`REWARD_ALIASES`) with the scales that differ
     in its extra_scales (a `RewardConfig`; one not named there is returned as it is): the store's
     keys and a resume's config check read a reward in this form, so that a run configured either
-    way is the one run."""
+    way is the one run. r3 is spelled as before `RewardConfig.r3_speed_capped` existed: with v_x
+    uncapped and, when capped, the swap in its extra_scales (`r3-uncapped` is r3 with the flag
+    off); a reward that does not read the flag has it off."""
+    if cfg.name == "r3-uncapped":
+        cfg = dataclasses.replace(cfg, name="r3", r3_speed_capped=False)
+    elif cfg.name == "r3" and cfg.r3_speed_capped:
+        # spelled as r3's runs before the flag (the r3-capped experiments): v_x uncapped, the swap in extra_scales
+        swap = {"forward_velocity": 0.0, "forward_velocity_capped": cfg.b1}
+        cfg = dataclasses.replace(cfg, r3_speed_capped=False, extra_scales={**swap, **cfg.extra_scales})
+    elif cfg.r3_speed_capped:
+        cfg = dataclasses.replace(cfg, r3_speed_capped=False)  # a reward that does not read the flag
     base = REWARD_ALIASES.get(cfg.name)
     if base is None:
         return cfg

@@ -102,7 +102,7 @@ def test_r2_is_eq11():
 
 
 def test_r3_is_eq12():
-    c = RewardConfig(name="r3", b1=1.1, b2=0.2, b3=0.3, b4=0.4, b5=0.5, b6=0.6, b7=0.7, b8=0.8, b9=0.9)
+    c = RewardConfig(name="r3", r3_speed_capped=False, b1=1.1, b2=0.2, b3=0.3, b4=0.4, b5=0.5, b6=0.6, b7=0.7, b8=0.8, b9=0.9)
     yaw, pitch, roll = STATE["euler"]
     vx, vy, vz = STATE["v"]
     zddot = (vz - STATE["prev_v"][2]) / TS
@@ -112,13 +112,13 @@ def test_r3_is_eq12():
 
 
 def test_r3_untuned_is_r3_with_the_old_vector_whatever_the_b_fields():
-    old = RewardConfig(name="r3", **rewards.R3_UNTUNED)
+    old = RewardConfig(name="r3", r3_speed_capped=False, **rewards.R3_UNTUNED)
     assert rewards.reward_scales(RewardConfig(name="r3-untuned", b1=5.0, b9=0.0)) == rewards.reward_scales(old)
     Config(reward=RewardConfig(name="r3-untuned")).validate()
 
 
 def test_extra_scales_add_and_turn_off_terms():
-    base = RewardConfig(name="r3")
+    base = RewardConfig(name="r3-uncapped")
     with_alive = dataclasses.replace(base, extra_scales={"alive": 10.0})
     assert total(with_alive) == pytest.approx(total(base) + 10.0 * TS / TF, rel=1e-5)
     without_v = dataclasses.replace(base, extra_scales={"forward_velocity": 0.0})
@@ -144,7 +144,7 @@ def test_touchdown_terms_pay_steps_that_pass_the_other_foot():
     # no touchdown, nothing paid, wherever the feet are
     assert terms(foot_x=(0.0, 0.3), air_time=(0.5, 0.5))["step_length"] == 0.0
     for name in ("feet_air_time", "step_length", "forward_velocity_capped"):  # opt-in: in no table of the paper
-        assert all(name not in rewards.reward_scales(RewardConfig(name=r)) for r in ("r1", "r2", "r3"))
+        assert all(name not in rewards.reward_scales(RewardConfig(name=r)) for r in ("r1", "r2", "r3-uncapped"))
     with_step = RewardConfig(name="r1", extra_scales={"step_length": 10.0})
     assert rewards.reward_scales(with_step)["step_length"] == 10.0
 
@@ -172,7 +172,8 @@ def test_a_run_of_r1_with_the_capped_term_resumes_as_r1_capped():
 
     old_spelling = Config(reward=RewardConfig(name="r1", extra_scales={"forward_velocity": 0.0,
                                                                       "forward_velocity_capped": 1.0}))
-    assert rewards.unaliased(RewardConfig(name="r1-capped")) == old_spelling.reward
+    # (r1 does not read r3_speed_capped: unaliased turns it off)
+    assert rewards.unaliased(RewardConfig(name="r1-capped")) == dataclasses.replace(old_spelling.reward, r3_speed_capped=False)
     assert config_differences(old_spelling, Config(reward=RewardConfig(name="r1-capped"))) == []
     assert config_differences(Config(reward=RewardConfig(name="r1")), Config(reward=RewardConfig(name="r1-capped")))
     assert config_differences(old_spelling, Config(reward=RewardConfig(name="r1-capped", forward_speed_cap=0.5)))
@@ -193,3 +194,42 @@ def test_r1_swing_is_r1_capped_with_the_swing_phase_term_its_runs_were_stored_as
     assert config_differences(Config(reward=RewardConfig(name="r1-capped")), Config(reward=RewardConfig(name="r1-swing")))
     # another scale on the term replaces r1-swing's
     assert rewards.reward_scales(RewardConfig(name="r1-swing", extra_scales={"feet_air_time": 2.0}))["feet_air_time"] == 2.0
+
+
+def test_r3_pays_b1_on_the_capped_speed_as_its_capped_runs_were_stored():
+    """r3's default since 2026-12-21 is the r3-capped experiments' arm, trained as r3 with
+    extra_scales {"forward_velocity": 0, "forward_velocity_capped": b1} before the flag: the same
+    terms in the same order, so the same float sum, and runs of either spelling resume as the
+    other; r3 as printed is r3-uncapped, and a config saved before the flag reads as it."""
+    from bipedjax.checkpoint import config_differences
+    from bipedjax.config_io import from_dict, to_dict
+
+    old_spelling = RewardConfig(name="r3", r3_speed_capped=False,
+                                extra_scales={"forward_velocity": 0.0, "forward_velocity_capped": 2.0})
+    capped = rewards.reward_scales(RewardConfig(name="r3"))
+    assert list(capped.items()) == list(rewards.reward_scales(old_spelling).items())
+    assert capped["forward_velocity"] == 0.0 and capped["forward_velocity_capped"] == RewardConfig().b1 == 2.0
+    assert total(RewardConfig(name="r3")) == total(old_spelling)
+    printed = rewards.reward_scales(RewardConfig(name="r3", r3_speed_capped=False))
+    assert rewards.reward_scales(RewardConfig(name="r3-uncapped")) == printed == \
+        rewards.reward_scales(RewardConfig(name="r3-uncapped", r3_speed_capped=False))
+    assert printed["forward_velocity"] == 2.0 and "forward_velocity_capped" not in printed
+    new, old = Config(reward=RewardConfig(name="r3")), Config(reward=old_spelling)
+    assert config_differences(old, new) == [] == config_differences(new, old)
+    assert config_differences(Config(reward=RewardConfig(name="r3-uncapped")), new)
+    assert config_differences(Config(reward=RewardConfig(name="r3-uncapped")),
+                              Config(reward=RewardConfig(name="r3", r3_speed_capped=False))) == []
+    # a config saved before the flag existed meant r3 as printed
+    saved = to_dict(Config(reward=RewardConfig(name="r3")))
+    del saved["reward"]["r3_speed_capped"]
+    assert from_dict(saved).reward.r3_speed_capped is False
+    # the paper's preset keeps its r3 as printed; the other rewards do not read the flag
+    from bipedjax.presets import preset
+
+    assert preset("paper").reward.r3_speed_capped is False
+    for name in ("r1", "r2", "r1-swing", "r3-untuned"):
+        assert rewards.reward_scales(RewardConfig(name=name)) == \
+            rewards.reward_scales(RewardConfig(name=name, r3_speed_capped=False))
+    with pytest.raises(ConfigError, match="reward.r3_speed_capped must be true or false"):
+        Config(reward=RewardConfig(r3_speed_capped=1)).validate()
+
