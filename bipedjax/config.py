@@ -140,7 +140,8 @@ class RewardConfig:
 
     name: RewardName = "r1-swing"
     """Which reward: r1 (Heess et al., Eq. 10; the MathWorks example's), r2 (Eq. 11), r3 (the
-    paper's proposal, Eq. 12; `--preset paper`), r3-untuned (r3 with this project's b1..b9
+    paper's proposal, Eq. 12, with b1 on the capped v_x while `r3_speed_capped` is on; `--preset
+    paper` is r3 as printed), r3-untuned (r3 with this project's b1..b9
     before they were tuned, `bipedjax.rewards.R3_UNTUNED`; the b fields do not apply to it),
     r3-uncapped (r3 with b1 on v_x as printed, whatever `r3_speed_capped` says),
     r1-capped (r1 with its v_x term capped at `forward_speed_cap`: a faster gait earns no more;
