@@ -170,11 +170,16 @@ def _r1(c) -> Dict[str, float]:
     }
 
 
+def _speed_capped(weight: float) -> Dict[str, float]:
+    """The scales that move a table's v_x weight to the capped speed term: forward_velocity kept
+    in its place at scale 0 (logged), forward_velocity_capped appended. Applied to a table (or as
+    extra_scales) they give the same terms in the same order as that table with these
+    extra_scales, so both spellings sum bit for bit alike."""
+    return {"forward_velocity": 0.0, "forward_velocity_capped": weight}
+
+
 def _r1_capped(c) -> Dict[str, float]:
-    # r1's table with its v_x term swapped for the capped one in place (forward_velocity kept at
-    # scale 0, logged, first): the same terms in the same order as r1 with extra_scales
-    # {"forward_velocity": 0, "forward_velocity_capped": 1}, so the two sum bit for bit alike
-    return {**_r1(c), "forward_velocity": 0.0, "forward_velocity_capped": c.r1_forward_velocity}
+    return {**_r1(c), **_speed_capped(c.r1_forward_velocity)}
 
 
 SWING_AIR_TIME_SCALE = 5.0
@@ -214,11 +219,8 @@ def _r3_table(c, speed_capped: bool) -> Dict[str, float]:
         "vertical_accel_abs": -c.b8,
         "torque_effort": -c.b9,
     }
-    if speed_capped:
-        # b1 moves to the capped term, v_x kept in place at scale 0 and the capped term appended: the
-        # same terms in the same order as r3 with extra_scales {"forward_velocity": 0,
-        # "forward_velocity_capped": b1}, as the r3-capped experiments' stored runs were trained
-        table.update(forward_velocity=0.0, forward_velocity_capped=c.b1)
+    if speed_capped:  # as the r3-capped experiments' stored runs were trained (r3 with these extra_scales)
+        table.update(_speed_capped(c.b1))
     return table
 
 
@@ -275,8 +277,8 @@ def unaliased(cfg):
         cfg = dataclasses.replace(cfg, name="r3", r3_speed_capped=False)
     elif cfg.name == "r3" and cfg.r3_speed_capped:
         # spelled as r3's runs before the flag (the r3-capped experiments): v_x uncapped, the swap in extra_scales
-        swap = {"forward_velocity": 0.0, "forward_velocity_capped": cfg.b1}
-        cfg = dataclasses.replace(cfg, r3_speed_capped=False, extra_scales={**swap, **cfg.extra_scales})
+        extra = {**_speed_capped(cfg.b1), **cfg.extra_scales}
+        cfg = dataclasses.replace(cfg, r3_speed_capped=False, extra_scales=extra)
     elif cfg.r3_speed_capped:
         cfg = dataclasses.replace(cfg, r3_speed_capped=False)  # a reward that does not read the flag
     base = REWARD_ALIASES.get(cfg.name)
