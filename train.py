@@ -8,7 +8,7 @@
   python train.py --sigma 0.2 --env-sigma-range     # one OU sigma in every env (the paper's) instead of the mixed default
   python train.py --num-seeds 4                     # 4 agents in one program: ckpt/seed_<k>/
   python train.py --eval-interval 100000            # evaluate as it trains; best checkpoint in ckpt/best/
-  python train.py --resume ckpt/ --total-steps 4000000   # continue a run (its saved config)
+  python train.py --resume ckpt/ --total-steps 4000000   # continue a run (its saved config; TD target bounded past 2.0M)
   python train.py --resume ckpt/ --total-steps 4000000 --lr-anneal-to 1   # ... keeping the learning rates constant past 2.0M
   python train.py --preset paper                    # the paper's settings (bipedjax.config.PAPER)
   python train.py --reward r1 --no-normalize-observations --actor-mirror-loss 0   # the default before 2026-12-21
@@ -36,8 +36,9 @@ README); every process runs the same command, --devices counts all processes' de
 hosts each gets its share as XLA host devices), process 0 writes the logs and evaluations.
 --total-steps counts agent steps summed over all envs. With --resume DIR the saved run's config
 is the default for every option; only total_steps, the log, checkpoint and evaluation settings,
-max_to_keep, progress, tensorboard, save_replay and the learning-rate annealing (--lr-anneal-to,
---lr-anneal-start, --lr-anneal-steps) may differ (a change of --algo or of any
+max_to_keep, progress, tensorboard, save_replay, the learning-rate annealing (--lr-anneal-to,
+--lr-anneal-start, --lr-anneal-steps) and the critic's loss and target bound (--critic-huber-delta,
+--critic-target-range, --critic-target-range-from) may differ (a change of --algo or of any
 learning setting is refused), and new checkpoints and logs go to DIR (or to --ckpt-dir, when
 given). Bad values are refused before anything compiles, with a one-line message and exit
 code 2.

@@ -466,7 +466,7 @@ compiled program, but a resume may change them (restore onto another device coun
 SCHEDULE_FIELDS = ("lr_anneal_to", "lr_anneal_start", "lr_anneal_steps")
 """TrainConfig fields of the learning-rate schedule: they enter the program, but they plan the
 steps ahead, so a resume may change them."""
-AGENT_RESUME_FIELDS = ("critic_huber_delta", "critic_target_range")
+AGENT_RESUME_FIELDS = ("critic_huber_delta", "critic_target_range", "critic_target_range_from")
 """AgentConfig fields of the critic's loss and target: no state depends on them, so a resume may
 change them (an experiment that switches a run's critic update at a checkpoint)."""
 RESUME_MAY_DIFFER = (tuple(f"train.{name}" for name in HOST_FIELDS if name != "seed")

@@ -37,6 +37,7 @@ LEGACY_VALUES = {
     "agent.actor_mirror_loss": 0.0,
     "agent.critic_huber_delta": 0.0,
     "agent.critic_target_range": (),
+    "agent.critic_target_range_from": 0,
     "reward.r3_speed_capped": False,
 }
 """Fields added after configs were first saved with checkpoints, and the value that reproduces the

@@ -31,8 +31,8 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from bipedjax.learner import (ActionNoiseExploration, Metrics, Mirror, gradient_step, lr_schedule, make_optimizer,
-                              scan_updates)
+from bipedjax.learner import (ActionNoiseExploration, Metrics, Mirror, agent_steps_at, gradient_step, lr_schedule,
+                              make_optimizer, scan_updates, target_bound_applies)
 from bipedjax.networks import l2_penalty, make_networks
 from bipedjax.noise import ActionNoise
 from bipedjax.replay import Transition
@@ -112,6 +112,8 @@ class DDPG(ActionNoiseExploration):
     name = "ddpg"
     settings: Tuple[str, ...] = ()
     """The `config.algos` sections this learner reads (DDPG: none of its own)."""
+    bounds_target = True
+    """Whether its TD target reads `agent.critic_target_range` (`bound_target`)."""
 
     def __init__(self, config, obs_size: int, action_size: int, grad_axis: Optional[str] = None,
                  mirror: Optional[Mirror] = None):
@@ -125,6 +127,7 @@ class DDPG(ActionNoiseExploration):
         self.actor, self.critic = self.make_networks()
         # agent steps per critic update after the warm-up; the actor steps every actor_period-th
         steps_per_update = config.train.num_envs / max(config.train.updates_per_step, 1)
+        self.steps_per_update = steps_per_update
         self.actor_opt = make_optimizer(self.cfg.actor_lr, self.cfg.grad_clip, grad_axis,
                                         lr_schedule(config.train, steps_per_update * self.actor_period))
         self.critic_opt = make_optimizer(self.cfg.critic_lr, self.cfg.grad_clip, grad_axis,
@@ -219,14 +222,21 @@ class DDPG(ActionNoiseExploration):
         """y = r + gamma (1 - done) Q'(s', mu'(s')): truncations bootstrap, terminations do not."""
         next_action = self.act(state.target_actor_params, batch.next_obs)
         next_q = self.q_value(state.target_critic_params, batch.next_obs, next_action)
-        return self.bound_target(batch.reward + self.cfg.discount * (1.0 - batch.done) * next_q)  # (N,)
+        return self.bound_target(batch.reward + self.cfg.discount * (1.0 - batch.done) * next_q, state)  # (N,)
 
-    def bound_target(self, target: jax.Array) -> jax.Array:
-        """The TD target clipped to `agent.critic_target_range` where it is set."""
-        if not self.cfg.critic_target_range:
-            return target
+    def bound_target(self, target: jax.Array, state: AgentState) -> jax.Array:
+        """The TD target clipped to `agent.critic_target_range` where it is set, once the run has
+        taken `agent.critic_target_range_from` agent steps (`state.updates` critic updates say
+        where it is, as Adam's count does for the learning rates' annealing)."""
+        if not target_bound_applies(self.config):
+            return target  # unbounded within this run's budget: the unbounded program itself
+        start = self.cfg.critic_target_range_from
         low, high = self.cfg.critic_target_range
-        return jnp.clip(target, low, high)
+        bounded = jnp.clip(target, low, high)
+        if start <= self.config.train.warmup_steps:
+            return bounded  # from the first update
+        return jnp.where(agent_steps_at(self.config.train, state.updates, self.steps_per_update) >= start,
+                         bounded, target)
 
     def critic_loss(self, critic_params, target: jax.Array, batch: Transition) -> Tuple[jax.Array, CriticStats]:
         q = self.q_value(critic_params, batch.obs, batch.action)  # (N,)

@@ -54,6 +54,7 @@ from bipedjax.config import HOST_FIELDS, LAYOUT_FIELDS, SCHEDULE_FIELDS, Config,
 from bipedjax.config_io import from_dict, replace_path, replace_paths, to_dict
 from bipedjax.eval_report import EvalError, EvalOptions, apply_overrides, evaluate_run, json_safe, write_json
 from bipedjax.gait import GaitConfig
+from bipedjax.learners import bounds_td_target
 from bipedjax.presets import preset
 from bipedjax.rewards import R3_UNTUNED, reward_scales, unaliased
 from bipedjax.eval_stats import summary as reward_summary
@@ -202,7 +203,8 @@ KEY_ADDED_OFF = {"agent.policy_average": 0.0, "agent.act_with_average": False,
                  "agent.actor_mirror_loss": 0.0, "env.foot_contacts": "box", "train.lr_anneal_to": 1.0,
                  "train.lr_anneal_start": 2_000_000, "train.lr_anneal_steps": 1_000_000,
                  "reward.forward_speed_cap": 0.35, "agent.critic_huber_delta": 0.0,
-                 "agent.critic_target_range": (), "reward.r3_speed_capped": False}
+                 "agent.critic_target_range": (), "reward.r3_speed_capped": False,
+                 "agent.critic_target_range_from": 0}
 """Fields added after the store's first arms, with their off value: at it, a field stays out of
 the key, so an arm stored before the field existed keeps its key and its runs. A field added
 later with an off value that reproduces the old behaviour belongs here."""
@@ -224,6 +226,10 @@ def _key_reward(config: Config, data: Dict[str, Any]) -> None:
         moved = dataclasses.replace(config.reward, **{name: getattr(config.reward, name) + 1.0})
         if reward_scales(moved) == scales:
             data["reward"][name] = keyed
+
+
+TARGET_RANGE_FIELDS = ("critic_target_range", "critic_target_range_from")
+"""AgentConfig fields of the TD target's bound, keyed as off together where it never applies."""
 
 
 SEED_EXACT_LAYOUTS = ("auto", "seeds")
@@ -257,6 +263,10 @@ def _spec_config(config: Config) -> Dict[str, Any]:
         # constant rates, or a schedule that starts at or past the budget, leave the run as it is, bit
         # for bit (tested): as if off, so arms stored before it existed keep their keys and specs
         data["train"].update({name: json_safe(KEY_ADDED_OFF[f"train.{name}"]) for name in SCHEDULE_FIELDS})
+    if not bounds_td_target(config):
+        # a bound that never applies within the budget (or that the learner ignores) builds the unbounded
+        # program itself (`DDPG.bound_target`): as if off, so the default's arms keep their keys
+        data["agent"].update({name: json_safe(KEY_ADDED_OFF[f"agent.{name}"]) for name in TARGET_RANGE_FIELDS})
     return data
 
 

@@ -123,6 +123,20 @@ def average_gradients(inner: optax.GradientTransformation, axis_name: str) -> op
     return optax.GradientTransformation(inner.init, update)
 
 
+def agent_steps_at(train, count: jax.Array, agent_steps_per_update: float) -> jax.Array:
+    """The agent steps (per seed, float32) a run has taken when an optimizer that steps once per
+    `agent_steps_per_update` agent steps after the warm-up has stepped `count` times: the clock of
+    the learning rates' annealing and of the TD target's bound (`agent.critic_target_range_from`)."""
+    return train.warmup_steps + count.astype(jnp.float32) * agent_steps_per_update
+
+
+def target_bound_applies(config) -> bool:
+    """Whether `agent.critic_target_range` is set from a step before `train.total_steps`: a bound
+    that starts at or past the budget leaves the run's program the unbounded one."""
+    a = config.agent
+    return bool(a.critic_target_range) and a.critic_target_range_from < config.train.total_steps
+
+
 def lr_schedule(train, agent_steps_per_update: float) -> Optional[Callable[[jax.Array], jax.Array]]:
     """The learning rate's fraction as a function of an optimizer's update count, from the
     train section's annealing (`train.lr_anneal_to`, `_start`, `_steps`, in agent steps), for an
@@ -132,7 +146,7 @@ def lr_schedule(train, agent_steps_per_update: float) -> Optional[Callable[[jax.
         return None
 
     def fraction(count: jax.Array) -> jax.Array:
-        agent_steps = train.warmup_steps + count.astype(jnp.float32) * agent_steps_per_update
+        agent_steps = agent_steps_at(train, count, agent_steps_per_update)
         progress = jnp.clip((agent_steps - train.lr_anneal_start) / train.lr_anneal_steps, 0.0, 1.0)
         return 1.0 - (1.0 - train.lr_anneal_to) * progress
 

@@ -26,7 +26,7 @@ from typing import Literal, Optional, Tuple
 
 from bipedjax.checks import check, finite, int_at_least, layer_sizes, nonnegative, positive
 from bipedjax.ddpg import DDPG
-from bipedjax.learner import Learner, Mirror
+from bipedjax.learner import Learner, Mirror, target_bound_applies
 from bipedjax.td3 import TD3, TD3Config
 from bipedjax.td3c51 import TD3C51, TD3C51Config
 
@@ -102,15 +102,23 @@ class AgentConfig:
     cannot take over the clipped gradient. The logged critic loss stays the squared error. A
     resume may change it (`config.RESUME_MAY_DIFFER`). Not for td3c51 (its loss is a
     cross-entropy)."""
-    critic_target_range: Tuple[float, ...] = ()
+    critic_target_range: Tuple[float, ...] = (-50.0, 50.0)
     """(low, high): the critic's TD target is clipped to this range of returns, as td3c51's support
-    [v_min, v_max] bounds its critic; (): unbounded (the paper). Its aim: a floor under a downward
-    spiral that TD3's minimum over its twin critics feeds where they disagree, a corner of rare
-    inputs (near falls, far out in the normalized observations) whose Q sinks far below any
-    return the reward pays (critic_td.md). Set it around the reward's returns: r1-capped's stay
-    within about [-51, 23] on a sound critic, and 0.375 / (1 - gamma) = 37.5 bounds them above;
-    another reward has other returns. A resume may change it (`config.RESUME_MAY_DIFFER`). Not
-    for td3c51 (its support bounds it already)."""
+    [v_min, v_max] bounds its critic, from `critic_target_range_from` agent steps on; (): unbounded
+    (the paper). Its aim: a floor under a downward spiral that TD3's minimum over its twin critics
+    feeds where they disagree, a corner of rare inputs (near falls, far out in the normalized
+    observations) whose Q sinks far below any return the reward pays (critic_td.md). Set it
+    around the reward's returns: r1-capped's and r1-swing's stay within about [-51, 23] on a
+    sound critic, and 0.375 / (1 - gamma) = 37.5 bounds them above; another reward has other
+    returns. `--critic-target-range` with no values: unbounded. A resume may change it
+    (`config.RESUME_MAY_DIFFER`). td3c51 ignores the default and refuses another range (its
+    support bounds it already)."""
+    critic_target_range_from: int = 2_000_000
+    """Agent steps (per seed, summed over its envs) from which `critic_target_range` bounds the TD
+    target; 0: from the first update. The default starts at the default budget, with the
+    learning rates' annealing (`train.lr_anneal_start`): the default run is unbounded, and a run
+    trained or resumed past 2.0M agent steps is bounded there (walking.md rows 46 and 54). A run
+    whose budget ends there or before is not bounded. A resume may change it."""
     mirror_batches: bool = True
     """Use the robot's left-right mirror symmetry: the second half of every minibatch is the
     mirror image of the first half (states, actions and next states mirrored, `task.mirror_obs`
@@ -155,12 +163,19 @@ class AgentConfig:
         bound = self.critic_target_range
         check(bound == () or (len(bound) == 2 and all(math.isfinite(x) for x in bound) and bound[0] < bound[1]),
               f"agent.critic_target_range must be () or (low, high) with finite low < high, got {bound!r}")
+        int_at_least("agent.critic_target_range_from", self.critic_target_range_from, 0)
         nonnegative("agent.policy_average", self.policy_average)
         check(self.policy_average <= 1.0, f"agent.policy_average must be in [0, 1], got {self.policy_average!r}")
         check(not self.act_with_average or self.policy_average > 0,
               "agent.act_with_average needs agent.policy_average > 0")
         check(not self.mirror_batches or self.batch_size % 2 == 0,
               f"agent.batch_size ({self.batch_size}) must be even with agent.mirror_batches")
+
+
+def bounds_td_target(config) -> bool:
+    """Whether the run's TD targets are bounded within its budget (`learner.target_bound_applies`,
+    by a learner that reads `agent.critic_target_range`)."""
+    return target_bound_applies(config) and learner_class(config).bounds_target
 
 
 def learner_class(config):

@@ -40,6 +40,7 @@ PAPER = {
     "exploration.env_sigma_range": (),
     "train.replay_capacity": 1_000_000,
     "train.lr_anneal_to": 1.0,  # constant learning rates, past any budget
+    "agent.critic_target_range": (),  # an unbounded TD target, past any budget
     # The paper's proposed reward, its episodes and noise, and the example's reset.
     "reward.name": "r3",
     "reward.r3_speed_capped": False,  # as printed: b1 v_x

@@ -112,7 +112,7 @@ class TD3(DDPG):
         next_action = self.smoothed_target_action(state.target_actor_params, batch.next_obs, key)
         next_q = self.q_values(state.target_critic_params, batch.next_obs, next_action)  # (2, N)
         target = batch.reward + self.cfg.discount * (1.0 - batch.done) * jnp.min(next_q, axis=0)
-        target = self.bound_target(target)  # (N,)
+        target = self.bound_target(target, state)  # (N,)
         gap = jnp.mean(jnp.abs(next_q[0] - next_q[1]))  # how much the minimum takes off
         return target, gap
 

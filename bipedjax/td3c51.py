@@ -83,6 +83,7 @@ class TD3C51(TD3):
 
     name = "td3c51"
     settings = ("td3", "td3c51")
+    bounds_target = False  # its support bounds the critic: it ignores agent.critic_target_range's default
 
     def __init__(self, config, obs_size: int, action_size: int, grad_axis: Optional[str] = None, mirror=None):
         self.c51 = config.algos.td3c51
@@ -93,9 +94,9 @@ class TD3C51(TD3):
     def check_config(cls, config) -> None:
         super().check_config(config)
         agent = config.agent
-        check(agent.critic_target_range == (),
+        check(agent.critic_target_range in ((), type(agent)().critic_target_range),
               "agent.critic_target_range is for ddpg and td3; td3c51's support (algos.td3c51.v_min, "
-              "v_max) bounds its critic")
+              "v_max) bounds its critic (it ignores the default range)")
         check(agent.critic_huber_delta == 0,
               "agent.critic_huber_delta is for the squared-error critics (ddpg, td3); td3c51's "
               "critic fits a distribution by cross-entropy")

@@ -30,6 +30,7 @@ from bipedjax.checkpoint import run_dirs
 from bipedjax.config import HOST_FIELDS, Config
 from bipedjax.config_io import to_dict
 from bipedjax.eval_training import Evaluator
+from bipedjax.learners import bounds_td_target
 from bipedjax.pipeline import make_pipeline
 from bipedjax.program import (TrainFns, TrainState, empty_replay, make_train, relay_replay, replay_shards, seed_keys,
                               seed_template, stack_seeds)
@@ -151,6 +152,9 @@ def run(config: Config, *, verbose: bool = True) -> RunResult:
     if t.lr_anneal_to < 1.0 and t.lr_anneal_start < t.total_steps:
         say(f"learning rates annealed linearly to {t.lr_anneal_to:g}x from {t.lr_anneal_start:,} to "
             f"{t.lr_anneal_start + t.lr_anneal_steps:,} agent steps")
+    if bounds_td_target(config):
+        low, high = config.agent.critic_target_range
+        say(f"TD target clipped to [{low:g}, {high:g}] from {config.agent.critic_target_range_from:,} agent steps")
 
     resume_step, host_states = None, [{} for _ in dirs]
     if t.resume is not None:

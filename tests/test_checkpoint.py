@@ -100,6 +100,24 @@ def test_a_resume_may_switch_the_critic_to_the_huber_loss(runs, tmp_path):
     assert load_config(tmp_path / "half" / "seed_0").agent.critic_huber_delta == 1e-3
 
 
+def test_a_resume_past_the_bound_s_start_bounds_the_td_target_and_a_bound_at_the_budget_is_no_bound(runs, tmp_path):
+    # the default bound starts at the default budget: a run that ends there is the unbounded run,
+    # bit for bit (what keeps the default's store key), and a plain resume past it is bounded
+    root, straight, _ = runs
+    bound = {"agent.critic_target_range": (-1e-3, 1e-3)}  # narrower than the tiny run's targets
+    late = trainer.run(replace_paths(tiny_config(tmp_path / "late", chunks=2),
+                                     {**bound, "agent.critic_target_range_from": 2 * CHUNK_STEPS}), verbose=False)
+    assert _equal_trees(late.state, straight.state)
+    shutil.copytree(root / "half", tmp_path / "half")
+    config = tiny_config(tmp_path / "half", chunks=2, resume=str(tmp_path / "half"))
+    resumed = trainer.run(replace_paths(config, {**bound, "agent.critic_target_range_from": CHUNK_STEPS}), verbose=False)
+    assert not _equal_trees(resumed.state.agent.critic_params, straight.state.agent.critic_params)
+    logs = [json.loads(x) for x in (tmp_path / "half" / "seed_0" / "metrics.jsonl").read_text().splitlines()]
+    targets = {r["step"]: r["q/target"] for r in logs if r["kind"] == "log"}
+    assert abs(targets[CHUNK_STEPS]) > 2e-3 and abs(targets[2 * CHUNK_STEPS]) <= 1e-3 * (1 + 1e-6)  # unbounded, then bounded
+    assert load_config(tmp_path / "half" / "seed_0").agent.critic_target_range_from == CHUNK_STEPS
+
+
 def test_annealing_that_starts_at_the_budget_leaves_the_run_bit_for_bit(runs, tmp_path):
     # what lets a schedule past the budget stay out of the runner's keys (`experiment._spec_config`)
     root, straight, _ = runs

@@ -4,6 +4,7 @@ the grouped `learn`, and a resume that may not switch the algorithm."""
 import dataclasses
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -12,6 +13,7 @@ from bipedjax.config import AgentConfig, Config, ConfigError
 from bipedjax.config_io import replace_path
 from bipedjax.ddpg import DDPG
 from bipedjax.learner import update_key
+from bipedjax.learners import bounds_td_target
 from bipedjax.td3 import TD3, first_critic
 from learner_batches import ACT, N, OBS, random_batch as _batch
 from trainer_tiny import tiny_config
@@ -66,7 +68,7 @@ def test_target_is_the_minimum_of_the_two_target_critics(learner):
 
 @pytest.mark.parametrize("algo", ["ddpg", "td3"])
 def test_critic_target_range_clips_the_target_and_nothing_else(algo):
-    config = Config(agent=dataclasses.replace(CFG.agent, algo=algo))
+    config = Config(agent=dataclasses.replace(CFG.agent, algo=algo, critic_target_range=()))
     free = (DDPG if algo == "ddpg" else TD3)(config, OBS, ACT)
     state = free.init(jax.random.PRNGKey(1))
     batch = _batch(jax.random.PRNGKey(2))
@@ -74,7 +76,8 @@ def test_critic_target_range_clips_the_target_and_nothing_else(algo):
     target = np.asarray(free.critic_target(state, batch, key))
     low, high = np.percentile(target, [25, 75])  # a range half the rows fall outside of
     bounded = (DDPG if algo == "ddpg" else TD3)(
-        Config(agent=dataclasses.replace(config.agent, critic_target_range=(float(low), float(high)))), OBS, ACT)
+        Config(agent=dataclasses.replace(config.agent, critic_target_range=(float(low), float(high)),
+                                         critic_target_range_from=0)), OBS, ACT)
     np.testing.assert_allclose(bounded.critic_target(state, batch, key), np.clip(target, low, high), rtol=1e-6)
     assert np.mean((target < low) | (target > high)) >= 0.4
     for bad in ((1.0,), (2.0, 1.0), (0.0, float("inf"))):
@@ -82,6 +85,41 @@ def test_critic_target_range_clips_the_target_and_nothing_else(algo):
             dataclasses.replace(config.agent, critic_target_range=bad).validate()
     with pytest.raises(ConfigError, match="td3c51"):
         Config(agent=dataclasses.replace(config.agent, algo="td3c51", critic_target_range=(-1.0, 1.0))).validate()
+
+
+@pytest.mark.parametrize("algo", ["ddpg", "td3"])
+def test_critic_target_range_from_bounds_the_target_once_the_run_has_taken_that_many_agent_steps(algo):
+    # 64 envs, 2 updates per iteration, 1,000 warm-up steps: update u comes at 1,000 + 32 u agent steps
+    train = dataclasses.replace(CFG.train, num_envs=64, updates_per_step=2, warmup_steps=1_000, total_steps=100_000)
+    make = DDPG if algo == "ddpg" else TD3
+    free = make(Config(agent=dataclasses.replace(CFG.agent, algo=algo, critic_target_range=()), train=train), OBS, ACT)
+    state = free.init(jax.random.PRNGKey(1))
+    batch, key = _batch(jax.random.PRNGKey(2)), jax.random.PRNGKey(3)
+    target = np.asarray(free.critic_target(state, batch, key))
+    low, high = (float(x) for x in np.percentile(target, [25, 75]))
+
+    def gated(start, total_steps=100_000):
+        agent = dataclasses.replace(CFG.agent, algo=algo, critic_target_range=(low, high),
+                                    critic_target_range_from=start)
+        return make(Config(agent=agent, train=dataclasses.replace(train, total_steps=total_steps)), OBS, ACT)
+
+    at = jax.jit(lambda learner, updates: learner.critic_target(state.replace(updates=jnp.int32(updates)), batch, key),
+                 static_argnums=0)
+    clipped = np.clip(target, low, high)
+    bound = gated(50_000)  # from update (50,000 - 1,000) / 32 = 1,531.25 on: the first bounded one is 1,532
+    for updates, expected in ((0, target), (1_531, target), (1_532, clipped), (3_000, clipped)):
+        np.testing.assert_allclose(at(bound, updates), expected, rtol=1e-6, err_msg=f"update {updates}")
+    # within the warm-up: bounded from the first update
+    np.testing.assert_allclose(at(gated(0), 0), clipped, rtol=1e-6)
+    # a bound that starts at or past the budget never applies: that run is the unbounded one
+    np.testing.assert_allclose(at(gated(100_000), 10**6), target, rtol=1e-6)
+    with pytest.raises(ConfigError, match="critic_target_range_from"):
+        dataclasses.replace(CFG.agent, critic_target_range_from=-1).validate()
+    # td3c51's support bounds its critic: it ignores the default range and refuses another
+    Config(agent=dataclasses.replace(CFG.agent, algo="td3c51")).validate()
+    past_budget = replace_path(Config(), "train.total_steps", 4_000_000)
+    assert bounds_td_target(past_budget) and not bounds_td_target(Config())  # the default: past 2.0M only
+    assert not bounds_td_target(replace_path(past_budget, "agent.algo", "td3c51"))
 
 
 def test_smoothing_noise_is_clipped_and_actions_stay_in_range():
