@@ -140,10 +140,11 @@ class RewardConfig:
 
     name: RewardName = "r1-swing"
     """Which reward: r1 (Heess et al., Eq. 10; the MathWorks example's), r2 (Eq. 11), r3 (the
-    paper's proposal, Eq. 12, with b1 on the capped v_x while `r3_speed_capped` is on; `--preset
-    paper` is r3 as printed), r3-untuned (r3 with this project's b1..b9
-    before they were tuned, `bipedjax.rewards.R3_UNTUNED`; the b fields do not apply to it),
-    r3-uncapped (r3 with b1 on v_x as printed, whatever `r3_speed_capped` says),
+    paper's proposal, Eq. 12, with b1 on the capped v_x while `r3_speed_capped` is on and the
+    swing-phase term at `r3_feet_air_time`; `--preset paper` is r3 as printed), r3-untuned (r3
+    with this project's b1..b9 before they were tuned, `bipedjax.rewards.R3_UNTUNED`; the b fields
+    do not apply to it), r3-uncapped (r3 as printed: b1 on v_x, no swing term, whatever
+    `r3_speed_capped` and `r3_feet_air_time` say),
     r1-capped (r1 with its v_x term capped at `forward_speed_cap`: a faster gait earns no more;
     r1 was the default before it) or r1-swing (r1-capped plus the swing-phase term feet_air_time
     at scale 5, `bipedjax.rewards.SWING_AIR_TIME_SCALE`: the default, r1-capped before it)."""
@@ -212,6 +213,11 @@ class RewardConfig:
     """r3: b1 weighs forward_velocity_capped, v_x up to `forward_speed_cap`, instead of v_x (kept in
     the table at scale 0, logged). On since 2026-12-21: r3 held its walk only so (walking.md rows
     48 and 53; r3-capped-n3); off is r3 as printed, also the reward r3-uncapped."""
+    r3_feet_air_time: float = 10.0
+    """r3: weight of the swing-phase term feet_air_time, appended to r3's table (no term of the
+    paper's Eq. 12: its swing-phase strategy, as r1-swing's; on since 2026-12-21, walking.md row
+    58: r3's split stance walks with it). 10 keeps r1-swing's ratio of swing pay to speed pay (r3
+    pays b1 = 2 on the speed, r1 1). 0: r3 without it; r3-uncapped and r3-untuned ignore it."""
 
     touchdown_height: float = 0.001
     """Feet touch the ground when their sole is below this height, in metres (for the opt-in

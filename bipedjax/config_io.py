@@ -39,6 +39,7 @@ LEGACY_VALUES = {
     "agent.critic_target_range": (),
     "agent.critic_target_range_from": 0,
     "reward.r3_speed_capped": False,
+    "reward.r3_feet_air_time": 0.0,
 }
 """Fields added after configs were first saved with checkpoints, and the value that reproduces the
 behaviour from before they existed: a saved config without one reads as that value, not as

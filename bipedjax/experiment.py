@@ -204,7 +204,7 @@ KEY_ADDED_OFF = {"agent.policy_average": 0.0, "agent.act_with_average": False,
                  "train.lr_anneal_start": 2_000_000, "train.lr_anneal_steps": 1_000_000,
                  "reward.forward_speed_cap": 0.35, "agent.critic_huber_delta": 0.0,
                  "agent.critic_target_range": (), "reward.r3_speed_capped": False,
-                 "agent.critic_target_range_from": 0}
+                 "agent.critic_target_range_from": 0, "reward.r3_feet_air_time": 0.0}
 """Fields added after the store's first arms, with their off value: at it, a field stays out of
 the key, so an arm stored before the field existed keeps its key and its runs. A field added
 later with an off value that reproduces the old behaviour belongs here."""

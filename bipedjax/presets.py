@@ -44,6 +44,7 @@ PAPER = {
     # The paper's proposed reward, its episodes and noise, and the example's reset.
     "reward.name": "r3",
     "reward.r3_speed_capped": False,  # as printed: b1 v_x
+    "reward.r3_feet_air_time": 0.0,  # as printed: no swing-phase term
     "env.episode_seconds": 20.0,
     "env.control_dt": 0.025,
     "env.reset_randomize": 0.5,
@@ -61,9 +62,9 @@ PAPER = {
     "randomize.friction_std": 0.1,
 }
 """`--preset paper`: the paper's settings (DDPG of its Table 1, the MathWorks example's options,
-r3 as printed (b1 v_x, uncapped), 20 s episodes, parameter noise on contact stiffness, damping
-and friction with std 0.1, the example's reset), stated in full so that they hold whatever
-today's defaults are. What the paper does not give keeps our documented choices: r3's
+r3 as printed (b1 v_x, uncapped, no swing-phase term), 20 s episodes, parameter noise on
+contact stiffness, damping and friction with std 0.1, the example's reset), stated in full so
+that they hold whatever today's defaults are. What the paper does not give keeps our documented choices: r3's
 coefficients b1..b9, and the parallelism (envs, updates per iteration), which MATLAB's 4 workers
 do not translate into."""
 

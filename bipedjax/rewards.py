@@ -33,8 +33,12 @@ the air beyond `air_time_target` (`--reward r1-swing`, the default reward since 
 r1-capped before; walking.md rows 49 to 51).
 
 r3's b1 weighs the capped speed term, not v_x (`RewardConfig.r3_speed_capped`, since 2026-12-21;
-walking.md rows 48 and 53); r3 as printed, b1 v_x with the same b1..b9, is the reward
-`r3-uncapped`.
+walking.md rows 48 and 53), and its table ends with the swing-phase term at 10
+(`RewardConfig.r3_feet_air_time`, since 2026-12-21; walking.md row 58):
+
+  r3 = b1 min(v_x, cap) - ... - b9 sum(u^2) + 10 feet_air_time
+
+r3 as printed, b1 v_x with the same b1..b9 and no swing term, is the reward `r3-uncapped`.
 """
 
 from __future__ import annotations
@@ -208,7 +212,7 @@ def _r2(c) -> Dict[str, float]:
     }
 
 
-def _r3_table(c, speed_capped: bool) -> Dict[str, float]:
+def _r3_table(c, speed_capped: bool, feet_air_time: float = 0.0) -> Dict[str, float]:
     table = {
         "forward_velocity": c.b1,
         "lateral_velocity_sq": -c.b2,
@@ -221,15 +225,17 @@ def _r3_table(c, speed_capped: bool) -> Dict[str, float]:
     }
     if speed_capped:  # as the r3-capped experiments' stored runs were trained (r3 with these extra_scales)
         table.update(_speed_capped(c.b1))
+    if feet_air_time:  # appended last, as r3-swing's runs (r3 with extra_scales {"feet_air_time": 10}) order it
+        table["feet_air_time"] = feet_air_time
     return table
 
 
 def _r3(c) -> Dict[str, float]:
-    return _r3_table(c, c.r3_speed_capped)
+    return _r3_table(c, c.r3_speed_capped, c.r3_feet_air_time)
 
 
 def _r3_uncapped(c) -> Dict[str, float]:
-    return _r3_table(c, False)  # RewardConfig.r3_speed_capped does not apply to it
+    return _r3_table(c, False)  # RewardConfig.r3_speed_capped and r3_feet_air_time do not apply to it
 
 
 R3_UNTUNED = {"b1": 1.0, "b2": 1.0, "b3": 1.0, "b4": 1.0, "b5": 1.0, "b6": 1.0, "b7": 1.0, "b8": 0.01, "b9": 0.02}
@@ -270,17 +276,20 @@ def unaliased(cfg):
     """The same reward spelled as its base table (`REWARD_ALIASES`) with the scales that differ
     in its extra_scales (a `RewardConfig`; one not named there is returned as it is): the store's
     keys and a resume's config check read a reward in this form, so that a run configured either
-    way is the one run. r3 is spelled as before `RewardConfig.r3_speed_capped` existed: with v_x
-    uncapped and, when capped, the swap in its extra_scales (`r3-uncapped` is r3 with the flag
-    off); a reward that does not read the flag has it off."""
+    way is the one run. r3 is spelled as before `RewardConfig.r3_speed_capped` and
+    `r3_feet_air_time` existed: with v_x uncapped and, when capped, the swap in its extra_scales,
+    then its swing term there (`r3-uncapped` is r3 with both off); a reward that does not read
+    them has them off."""
     if cfg.name == "r3-uncapped":
-        cfg = dataclasses.replace(cfg, name="r3", r3_speed_capped=False)
-    elif cfg.name == "r3" and cfg.r3_speed_capped:
-        # spelled as r3's runs before the flag (the r3-capped experiments): v_x uncapped, the swap in extra_scales
-        extra = {**_speed_capped(cfg.b1), **cfg.extra_scales}
-        cfg = dataclasses.replace(cfg, r3_speed_capped=False, extra_scales=extra)
-    elif cfg.r3_speed_capped:
-        cfg = dataclasses.replace(cfg, r3_speed_capped=False)  # a reward that does not read the flag
+        cfg = dataclasses.replace(cfg, name="r3", r3_speed_capped=False, r3_feet_air_time=0.0)
+    elif cfg.name == "r3":
+        # spelled as r3's runs before the two fields (the r3-capped and r3-swing experiments): v_x
+        # uncapped, the swap and the swing term in extra_scales
+        extra = {**(_speed_capped(cfg.b1) if cfg.r3_speed_capped else {}),
+                 **({"feet_air_time": cfg.r3_feet_air_time} if cfg.r3_feet_air_time else {}), **cfg.extra_scales}
+        cfg = dataclasses.replace(cfg, r3_speed_capped=False, r3_feet_air_time=0.0, extra_scales=extra)
+    else:  # a reward that reads neither field
+        cfg = dataclasses.replace(cfg, r3_speed_capped=False, r3_feet_air_time=0.0)
     base = REWARD_ALIASES.get(cfg.name)
     if base is None:
         return cfg

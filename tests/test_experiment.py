@@ -291,20 +291,27 @@ def test_r1_capped_keys_as_r1_with_its_speed_term_swapped_by_extra_scales():
     assert key({}) == key({"reward.name": "r1-swing"}) == key(swing) != key({"reward.name": "r1-capped"})
 
 
-def test_r3_keys_as_its_capped_runs_and_r3_uncapped_as_its_printed_runs():
-    """r3 with b1 on the capped speed (the default since 2026-12-21) was stored as r3 with the swap in
-    extra_scales (r3-capped*): one arm. r3 as printed, stored as plain r3 before the flag, keys as
-    r3-uncapped does; the flag leaves the other rewards' keys."""
+def test_r3_keys_as_its_capped_and_swing_runs_and_r3_uncapped_as_its_printed_runs():
+    """r3 with b1 on the capped speed and the swing term at 10 (the default since 2026-12-21) was
+    stored as r3 with both in extra_scales (r3-swing): one arm; without the swing term it is r3-n4's
+    arm (r3 with the swap in extra_scales, r3-capped*). r3 as printed, stored as plain r3 before
+    the fields, keys as r3-uncapped does; the fields leave the other rewards' keys."""
     exp = _spec()
     key = lambda overrides: arm_key(arm_config(exp, Arm("x", overrides)))  # noqa: E731
     swapped = {"forward_velocity": 0.0, "forward_velocity_capped": 2.0}
-    capped_before = {"reward.name": "r3", "reward.r3_speed_capped": False, "reward.extra_scales": swapped}
-    assert key({"reward.name": "r3"}) == key(capped_before) == key({"reward.name": "r3", "reward.extra_scales": swapped})
-    printed = key({"reward.name": "r3", "reward.r3_speed_capped": False})
-    assert key({"reward.name": "r3-uncapped"}) == printed != key({"reward.name": "r3"})
+    before = {"reward.name": "r3", "reward.r3_speed_capped": False, "reward.r3_feet_air_time": 0.0}
+    swing_before = {**before, "reward.extra_scales": {**swapped, "feet_air_time": 10.0}}
+    assert key({"reward.name": "r3"}) == key(swing_before) == \
+        key({"reward.name": "r3", "reward.r3_feet_air_time": 0.0, "reward.extra_scales": {"feet_air_time": 10.0}})
+    capped_before = {**before, "reward.extra_scales": swapped}
+    assert key({"reward.name": "r3", "reward.r3_feet_air_time": 0.0}) == key(capped_before) != key({"reward.name": "r3"})
+    assert key(before) == key({"reward.name": "r3-uncapped"}) == \
+        key({"reward.name": "r3-uncapped", "reward.r3_feet_air_time": 3.0})  # r3 as printed ignores the fields
     assert key({"reward.name": "r3", "reward.b1": 3.0}) != key({"reward.name": "r3"})  # b1 is read, capped
+    assert key({"reward.name": "r3", "reward.r3_feet_air_time": 5.0}) != key({"reward.name": "r3"})
     for name in ("r1", "r2", "r1-swing"):
-        assert key({"reward.name": name, "reward.r3_speed_capped": False}) == key({"reward.name": name})
+        assert key({"reward.name": name, "reward.r3_speed_capped": False, "reward.r3_feet_air_time": 0.0}) == \
+            key({"reward.name": name})
 
 
 def test_a_saved_spec_differing_in_an_unread_coefficient_is_the_same_spec(tmp_path):

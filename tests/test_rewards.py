@@ -112,7 +112,7 @@ def test_r3_is_eq12():
 
 
 def test_r3_untuned_is_r3_with_the_old_vector_whatever_the_b_fields():
-    old = RewardConfig(name="r3", r3_speed_capped=False, **rewards.R3_UNTUNED)
+    old = RewardConfig(name="r3", r3_speed_capped=False, r3_feet_air_time=0.0, **rewards.R3_UNTUNED)
     assert rewards.reward_scales(RewardConfig(name="r3-untuned", b1=5.0, b9=0.0)) == rewards.reward_scales(old)
     Config(reward=RewardConfig(name="r3-untuned")).validate()
 
@@ -172,8 +172,9 @@ def test_a_run_of_r1_with_the_capped_term_resumes_as_r1_capped():
 
     old_spelling = Config(reward=RewardConfig(name="r1", extra_scales={"forward_velocity": 0.0,
                                                                       "forward_velocity_capped": 1.0}))
-    # (r1 does not read r3_speed_capped: unaliased turns it off)
-    assert rewards.unaliased(RewardConfig(name="r1-capped")) == dataclasses.replace(old_spelling.reward, r3_speed_capped=False)
+    # (r1 does not read r3_speed_capped or r3_feet_air_time: unaliased turns them off)
+    assert rewards.unaliased(RewardConfig(name="r1-capped")) == \
+        dataclasses.replace(old_spelling.reward, r3_speed_capped=False, r3_feet_air_time=0.0)
     assert config_differences(old_spelling, Config(reward=RewardConfig(name="r1-capped"))) == []
     assert config_differences(Config(reward=RewardConfig(name="r1")), Config(reward=RewardConfig(name="r1-capped")))
     assert config_differences(old_spelling, Config(reward=RewardConfig(name="r1-capped", forward_speed_cap=0.5)))
@@ -196,40 +197,51 @@ def test_r1_swing_is_r1_capped_with_the_swing_phase_term_its_runs_were_stored_as
     assert rewards.reward_scales(RewardConfig(name="r1-swing", extra_scales={"feet_air_time": 2.0}))["feet_air_time"] == 2.0
 
 
-def test_r3_pays_b1_on_the_capped_speed_as_its_capped_runs_were_stored():
-    """r3's default since 2026-12-21 is the r3-capped experiments' arm, trained as r3 with
-    extra_scales {"forward_velocity": 0, "forward_velocity_capped": b1} before the flag: the same
-    terms in the same order, so the same float sum, and runs of either spelling resume as the
-    other; r3 as printed is r3-uncapped, and a config saved before the flag reads as it."""
+def test_r3_pays_b1_on_the_capped_speed_and_the_swing_term_as_its_runs_were_stored():
+    """r3's default since 2026-12-21 is the r3-swing experiment's arm, trained as r3 with
+    extra_scales {"forward_velocity": 0, "forward_velocity_capped": b1, "feet_air_time": 10} before
+    the two fields: the same terms in the same order, so the same float sum, and runs of either
+    spelling resume as the other. Without the swing term it is the r3-capped experiments' arm
+    (the swap alone); r3 as printed is r3-uncapped, and a config saved before the fields reads as it."""
     from bipedjax.checkpoint import config_differences
     from bipedjax.config_io import from_dict, to_dict
 
-    old_spelling = RewardConfig(name="r3", r3_speed_capped=False,
-                                extra_scales={"forward_velocity": 0.0, "forward_velocity_capped": 2.0})
-    capped = rewards.reward_scales(RewardConfig(name="r3"))
-    assert list(capped.items()) == list(rewards.reward_scales(old_spelling).items())
-    assert capped["forward_velocity"] == 0.0 and capped["forward_velocity_capped"] == RewardConfig().b1 == 2.0
+    swapped = {"forward_velocity": 0.0, "forward_velocity_capped": 2.0}
+    old_spelling = RewardConfig(name="r3", r3_speed_capped=False, r3_feet_air_time=0.0,
+                                extra_scales={**swapped, "feet_air_time": 10.0})
+    default = rewards.reward_scales(RewardConfig(name="r3"))
+    assert list(default.items()) == list(rewards.reward_scales(old_spelling).items())
+    assert default["forward_velocity"] == 0.0 and default["forward_velocity_capped"] == RewardConfig().b1 == 2.0
+    assert default["feet_air_time"] == RewardConfig().r3_feet_air_time == 10.0
     assert total(RewardConfig(name="r3")) == total(old_spelling)
-    printed = rewards.reward_scales(RewardConfig(name="r3", r3_speed_capped=False))
+    capped_spelling = RewardConfig(name="r3", r3_speed_capped=False, r3_feet_air_time=0.0, extra_scales=swapped)
+    no_swing = RewardConfig(name="r3", r3_feet_air_time=0.0)
+    assert list(rewards.reward_scales(no_swing).items()) == list(rewards.reward_scales(capped_spelling).items())
+    assert total(no_swing) == total(capped_spelling)
+    printed = rewards.reward_scales(RewardConfig(name="r3", r3_speed_capped=False, r3_feet_air_time=0.0))
     assert rewards.reward_scales(RewardConfig(name="r3-uncapped")) == printed == \
-        rewards.reward_scales(RewardConfig(name="r3-uncapped", r3_speed_capped=False))
-    assert printed["forward_velocity"] == 2.0 and "forward_velocity_capped" not in printed
+        rewards.reward_scales(RewardConfig(name="r3-uncapped", r3_speed_capped=False, r3_feet_air_time=3.0))
+    assert printed["forward_velocity"] == 2.0 and "forward_velocity_capped" not in printed and "feet_air_time" not in printed
     new, old = Config(reward=RewardConfig(name="r3")), Config(reward=old_spelling)
     assert config_differences(old, new) == [] == config_differences(new, old)
+    assert config_differences(Config(reward=capped_spelling), Config(reward=no_swing)) == []
+    assert config_differences(Config(reward=no_swing), new)  # the swing term is part of the run
     assert config_differences(Config(reward=RewardConfig(name="r3-uncapped")), new)
     assert config_differences(Config(reward=RewardConfig(name="r3-uncapped")),
-                              Config(reward=RewardConfig(name="r3", r3_speed_capped=False))) == []
-    # a config saved before the flag existed meant r3 as printed
+                              Config(reward=RewardConfig(name="r3", r3_speed_capped=False, r3_feet_air_time=0.0))) == []
+    # a config saved before the fields existed meant r3 as printed
     saved = to_dict(Config(reward=RewardConfig(name="r3")))
-    del saved["reward"]["r3_speed_capped"]
-    assert from_dict(saved).reward.r3_speed_capped is False
-    # the paper's preset keeps its r3 as printed; the other rewards do not read the flag
+    del saved["reward"]["r3_speed_capped"], saved["reward"]["r3_feet_air_time"]
+    assert from_dict(saved).reward.r3_speed_capped is False and from_dict(saved).reward.r3_feet_air_time == 0.0
+    # the paper's preset keeps its r3 as printed; the other rewards read neither field
     from bipedjax.presets import preset
 
-    assert preset("paper").reward.r3_speed_capped is False
+    assert preset("paper").reward.r3_speed_capped is False and preset("paper").reward.r3_feet_air_time == 0.0
     for name in ("r1", "r2", "r1-swing", "r3-untuned"):
         assert rewards.reward_scales(RewardConfig(name=name)) == \
-            rewards.reward_scales(RewardConfig(name=name, r3_speed_capped=False))
+            rewards.reward_scales(RewardConfig(name=name, r3_speed_capped=False, r3_feet_air_time=0.0))
     with pytest.raises(ConfigError, match="reward.r3_speed_capped must be true or false"):
         Config(reward=RewardConfig(r3_speed_capped=1)).validate()
+    with pytest.raises(ConfigError, match="reward.r3_feet_air_time must be a finite number"):
+        Config(reward=RewardConfig(r3_feet_air_time=float("nan"))).validate()
 
