@@ -578,7 +578,13 @@ def machine() -> Dict[str, Any]:
     cpu = platform.processor() or platform.machine()
     try:
         with open("/proc/cpuinfo") as f:
-            cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
+            fields = dict(line.split(":", 1) for line in f.read().split("\n\n")[0].splitlines() if ":" in line)
+        fields = {k.strip(): v.strip() for k, v in fields.items()}
+        # hosts of one model name ("AMD EPYC") differ in speed and in the code XLA compiles for them
+        vector = next((v for v in ("avx512f", "avx2") if v in fields.get("flags", "").split()), None)
+        detail = ", ".join(x for x in (f"family {fields['cpu family']}" if "cpu family" in fields else None,
+                                       f"model {fields['model']}" if "model" in fields else None, vector) if x)
+        cpu = fields.get("model name", cpu) + (f" ({detail})" if detail else "")
     except OSError:
         pass
     return {"cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(), "python": sys.version.split()[0],

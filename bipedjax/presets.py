@@ -64,9 +64,9 @@ PAPER = {
 """`--preset paper`: the paper's settings (DDPG of its Table 1, the MathWorks example's options,
 r3 as printed (b1 v_x, uncapped, no swing-phase term), 20 s episodes, parameter noise on
 contact stiffness, damping and friction with std 0.1, the example's reset), stated in full so
-that they hold whatever today's defaults are. What the paper does not give keeps our documented choices: r3's
-coefficients b1..b9, and the parallelism (envs, updates per iteration), which MATLAB's 4 workers
-do not translate into."""
+that they hold whatever today's defaults are. What the paper does not give keeps our documented
+choices: r3's coefficients b1..b9, and the parallelism (envs, updates per iteration), which
+MATLAB's 4 workers do not translate into."""
 
 PRESETS = {"paper": PAPER}
 """Named starting points for `train.py --preset NAME` (flags given beside it still apply)."""

@@ -100,7 +100,7 @@ def _mirror_state(qpos, qvel):
     return qpos, qvel
 
 
-@pytest.mark.parametrize("reward", ["r1", "r2", "r3"])
+@pytest.mark.parametrize("reward", ["r1", "r2", "r3", "r1-swing"])
 def test_mirror_maps_match_the_mirrored_physics(reward):
     """The mirrored transition (obs, action, and for r2 the reward's odd part) is what the
     mirrored physics does."""
@@ -120,7 +120,10 @@ def test_mirror_maps_match_the_mirrored_physics(reward):
     b.reset(options={"key": key})
     for _ in range(6):  # move away from the symmetric-looking start, feet in contact
         a.step(rng.uniform(-0.5, 0.5, 6).astype(np.float32))
-    obs_b = b.set_state(*_mirror_state(a.data.qpos, a.data.qvel), prev_action=mirror_action(a._prev_action), z0=a._z0)
+    # the feet's contact state too (right, left swapped): r3's swing-phase term reads it
+    feet_b = tuple(np.asarray(x)[::-1] for x in a._feet)
+    obs_b = b.set_state(*_mirror_state(a.data.qpos, a.data.qvel), prev_action=mirror_action(a._prev_action), z0=a._z0,
+                        feet=feet_b)
     np.testing.assert_allclose(obs_b, mirror_obs(a._obs), atol=1e-6)
     obs_prev = a._obs
     for _ in range(20):
