@@ -578,8 +578,8 @@ def machine() -> Dict[str, Any]:
     cpu = platform.processor() or platform.machine()
     try:
         with open("/proc/cpuinfo") as f:
-            fields = dict(line.split(":", 1) for line in f.read().split("\n\n")[0].splitlines() if ":" in line)
-        fields = {k.strip(): v.strip() for k, v in fields.items()}
+            first_cpu = f.read().split("\n\n")[0].splitlines()
+        fields = {k.strip(): v.strip() for k, v in (line.split(":", 1) for line in first_cpu if ":" in line)}
         # hosts of one model name ("AMD EPYC") differ in speed and in the code XLA compiles for them
         vector = next((v for v in ("avx512f", "avx2") if v in fields.get("flags", "").split()), None)
         detail = ", ".join(x for x in (f"family {fields['cpu family']}" if "cpu family" in fields else None,

@@ -94,7 +94,7 @@ class TD3C51(TD3):
     def check_config(cls, config) -> None:
         super().check_config(config)
         agent = config.agent
-        check(agent.critic_target_range in ((), type(agent)().critic_target_range),
+        check(agent.critic_target_range in ((), type(agent).critic_target_range),  # unset, or the class default
               "agent.critic_target_range is for ddpg and td3; td3c51's support (algos.td3c51.v_min, "
               "v_max) bounds its critic (it ignores the default range)")
         check(agent.critic_huber_delta == 0,
