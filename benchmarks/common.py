@@ -60,8 +60,8 @@ QUICK_TRAINING: Dict[str, Any] = {
 """The --quick training run, as `bench_config` settings: one small batch, short chunks, no warm-up
 (every timed iteration learns), a small buffer. train_sps.py --quick, learner_sps.py --quick and
 peers.py --quick train at it, and run.py --quick's memory part passes the same settings to
-train.py (`train_args`), so that its child runs (and loads from the compilation cache) the very
-program the training part compiled."""
+train.py (`train_args`), so that its child runs the very program the training part compiled (to be
+loaded from the compilation cache: `run.short_training_args` says why it is not yet)."""
 
 
 # ---------------------------------------------------------------------------------------------

@@ -191,12 +191,17 @@ def replay_figures() -> Dict[str, Any]:
 def short_training_args(quick: bool) -> List[str]:
     """A short run at the default config: warm-up and two learning chunks (the replay buffer is
     allocated in full at the start, so the run's memory is reached early). --quick: two chunks of
-    the training part's quick program (same batch, chunk length, no warm-up, small buffer), which
-    the child then loads from the compilation cache (see main)."""
+    the training part's quick program (same batch, chunk length, no warm-up, small buffer), on one
+    device: train.py's default (--devices auto) on a 2-core host is the 2-device pipeline, two
+    other programs to compile. The child is meant to load the training part's program from the
+    compilation cache (see main); measured 2026-12-21 it does not (its 2 chunks took 127 s alone on 2
+    cores, a compile; a second train.py with the same cache loads in 50 s instead of 111). Likely
+    why, not checked: train_sps compiles `program.make_train`'s chunk, train.py the trainer's
+    jit of it, another cache key."""
     if quick:
         t = common.bench_config(common.QUICK_TRAINING).train
         return [*common.train_args(common.QUICK_TRAINING), "--train.total-steps", str(2 * t.num_envs * t.chunk_iterations),
-                "--no-progress", "--no-tensorboard"]
+                "--devices", "1", "--no-progress", "--no-tensorboard"]
     t = common.bench_config().train
     total = t.warmup_steps + 2 * t.num_envs * t.chunk_iterations
     return ["--train.total-steps", str(total), "--no-progress"]
@@ -463,10 +468,11 @@ def main(argv: Optional[Sequence[str]] = None) -> Dict[str, Any]:
     if "memory" in args.parts and quick:
         # --quick: JAX's persistent compilation cache, in a temporary folder shared with the memory
         # part's train.py child, which runs the training part's program: started after the
-        # training part, the child loads that program instead of compiling it again (its figure,
-        # peak RSS, does not depend on the overlap). The settings record the cache. (Loading a
-        # cached program, XLA logs a spurious "+prefer-no-gather is not supported" machine
-        # mismatch: a tuning flag, not an instruction set; it is the same machine.)
+        # training part, the child is to load that program instead of compiling it again (today it
+        # compiles it: `short_training_args`; its figure, peak RSS, does not depend on the
+        # overlap). The settings record the cache. (Loading a cached program, XLA logs a spurious
+        # "+prefer-no-gather is not supported" machine mismatch: a tuning flag, not an
+        # instruction set; it is the same machine.)
         cache = tempfile.TemporaryDirectory(prefix="bipedjax-quick-xla-cache-")
         jax.config.update("jax_compilation_cache_dir", cache.name)
         result["settings"]["jax_compilation_cache_dir"] = cache.name
@@ -499,7 +505,7 @@ def main(argv: Optional[Sequence[str]] = None) -> Dict[str, Any]:
                           "(the brax SAC and SB3 peers run alongside the other parts; the training part times "
                           f"the physics part's env program, our trainer's peer entry ({peers.OURS}) trains on the "
                           "training part's program, and the memory part's train.py, started after the training "
-                          "part, loads that program from the compilation cache)")
+                          "part, runs that program on one device)")
     result["errors"] = errors
     result["part_seconds"] = seconds
     result["total_seconds"] = time.perf_counter() - t0

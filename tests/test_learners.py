@@ -1,7 +1,7 @@
 """The learner conformance suite: every learner in `bipedjax.learners.LEARNERS` passes these by
 being registered. Shapes and ranges of the protocol's functions, finite metrics with open names,
 a training run that checkpoints and resumes bit for bit, its policy loaded back through the
-learner, and evaluate.py on it."""
+learner, and evaluate.py on it (the default learner's run: `OTHER_ALGOS`)."""
 
 import json
 
@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from bipedjax import load_policy, trainer
+from bipedjax.config import AgentConfig
 from bipedjax.config_io import replace_paths
 from bipedjax.learners import LEARNERS
 from bipedjax.program import biped_learner, seed_keys
@@ -20,6 +21,11 @@ from learner_batches import random_batch
 from trainer_tiny import tiny_config
 
 ALGOS = sorted(LEARNERS)
+OTHER_ALGOS = [algo for algo in ALGOS if algo != AgentConfig().algo]
+"""The learners but the default. The default's run, bit-for-bit resume and loaded policy are
+tests/test_checkpoint.py's (on the tiny program), its logged metrics test_trainer.py's and its
+evaluation test_evaluate.py's: one more training program compiled for it here cost the suite
+about three minutes and tested nothing more."""
 
 
 def _config(ckpt_dir, algo, chunks=2, **train):
@@ -99,7 +105,7 @@ def test_data_parallel_updates_match_one_device_on_the_same_global_batch(algo, o
 
 
 @pytest.mark.e2e
-@pytest.mark.parametrize("algo", ALGOS)
+@pytest.mark.parametrize("algo", OTHER_ALGOS)
 def test_trains_checkpoints_resumes_bit_for_bit_loads_and_evaluates(algo, tmp_path):
     straight = trainer.run(_config(tmp_path / "straight", algo), verbose=False)
     half = tmp_path / "half"
