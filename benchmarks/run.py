@@ -194,10 +194,9 @@ def short_training_args(quick: bool) -> List[str]:
     the training part's quick program (same batch, chunk length, no warm-up, small buffer), on one
     device: train.py's default (--devices auto) on a 2-core host is the 2-device pipeline, two
     other programs to compile. The child is meant to load the training part's program from the
-    compilation cache (see main); measured 2026-12-21 it does not (its 2 chunks took 127 s alone on 2
-    cores, a compile; a second train.py with the same cache loads in 50 s instead of 111). Likely
-    why, not checked: train_sps compiles `program.make_train`'s chunk, train.py the trainer's
-    jit of it, another cache key."""
+    compilation cache (see main) but does not yet: with the same config, train.py's jitted
+    programs (the trainer's) get other cache keys than train_sps's (`program.make_train`'s), so
+    the child compiles its own."""
     if quick:
         t = common.bench_config(common.QUICK_TRAINING).train
         return [*common.train_args(common.QUICK_TRAINING), "--train.total-steps", str(2 * t.num_envs * t.chunk_iterations),
