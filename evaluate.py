@@ -5,15 +5,15 @@ plots and a video.
     python evaluate.py ckpt/ --step latest        # the last checkpoint instead of the best
     python evaluate.py ckpt/ --step 1024000 --episodes 50 --param-noise off
     python evaluate.py ckpt/ --backend mujoco     # the same policy in MuJoCo's C engine
-    python evaluate.py ckpt/ --override randomize.friction_std=0.3 --override env.episode_seconds=10
+    python evaluate.py ckpt/ --override randomize.stds.friction=0.3 --override env.episode_seconds=10
     python evaluate.py ckpt/ --override physics.friction=0.5   # half the friction: unseen conditions
 
-It writes into `--out` (default `<ckpt>/eval/`) report.json (its schema: `bipedjax.eval_report`),
-the figures of `bipedjax.plots.FIGURES` and rollout.mp4. A run trained with --num-seeds K > 1 has
+It writes into `--out` (default `<ckpt>/eval/`) report.json (its schema:
+`bipedjax.evaluation.report`), the figures of `bipedjax.evaluation.plots.FIGURES` and rollout.mp4. A run trained with --num-seeds K > 1 has
 one run directory per seed (`ckpt/seed_<k>/`): `evaluate.py ckpt/` then evaluates each seed into
 `<out>/seed_<k>/` and writes a summary report.json. Errors (a missing directory, no checkpoint, a
 corrupt checkpoint, a model the policy does not fit, a bad option) print one line and exit with
-status 1. This file is the command line only; the evaluation is `bipedjax.eval_report`.
+status 1. This file is the command line only; the evaluation is `bipedjax.evaluation.report`.
 """
 
 from __future__ import annotations
@@ -24,9 +24,9 @@ from pathlib import Path
 from typing import Optional, Sequence
 
 import bipedjax  # noqa: F401  (chooses mujoco's GL backend before anything imports mujoco)
-from bipedjax.eval_report import EvalError, EvalOptions, evaluate
-from bipedjax.plots import FIGURES
-from bipedjax.randomize import SCALABLE_KINDS
+from bipedjax.envs.randomize import SCALABLE_KINDS
+from bipedjax.evaluation.plots import FIGURES
+from bipedjax.evaluation.report import EvalError, EvalOptions, evaluate
 
 
 def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
@@ -42,10 +42,10 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
                         "latest, or a step number (default: best when the run has one, else latest)")
     p.add_argument("--episodes", type=int, default=20, help="number of evaluation episodes (default: 20)")
     p.add_argument("--param-noise", choices=("on", "off"), default=None,
-                   help="parameter-space noise on the physics: on (the run's noise kinds and scales), "
-                        "off (the nominal robot); default: as in training")
+                   help="parameter-space noise on the physics: on (the run's noise stds; the paper's for a run "
+                        "trained without any), off (the nominal robot); default: as in training")
     p.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
-                   help="change a config field for the evaluation (randomize.friction_std=0.3, "
+                   help="change a config field for the evaluation (randomize.stds.friction=0.3, "
                         "env.episode_seconds=10), a gait threshold (gait.max_froude=0.2), or scale the "
                         "physics: physics.friction=0.5 multiplies every episode's friction by 0.5 (kinds: "
                         f"{', '.join(SCALABLE_KINDS)}); repeatable")
@@ -86,6 +86,6 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
 if __name__ == "__main__":
     code = main()
-    from bipedjax.checkpoint import exit_process  # imported by main already
+    from bipedjax.runs.checkpoint import exit_process  # imported by main already
 
     exit_process(code)

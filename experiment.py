@@ -2,29 +2,32 @@
 
     python experiment.py --list                        # the built-in experiments
     python experiment.py recipe                        # the default run over seeds 0-4
-    python experiment.py c1-rewards --report-dir benchmarks/results/c1-rewards
+    python experiment.py c1-rewards --report-dir experiments/claims/c1-rewards
     python experiment.py --spec my_experiment.json     # an experiment of your own (JSON, see below)
+    python experiment.py --spec experiments/levers/td3c51/spec.json   # a results folder's spec, again
     python experiment.py recipe --no-train             # report what is trained already
     python experiment.py recipe --devices 1            # every run on one device (default auto: one per core)
 
-An experiment is arms (config overrides on the defaults or on a preset) x seeds, a budget and an
-evaluation protocol (`bipedjax.experiment`); the built-in ones are `bipedjax.experiments`. The
+An experiment is arms (a preset and config overrides) x seeds, a budget and an evaluation
+protocol (`bipedjax.experiments.spec`); the built-in ones are `bipedjax.experiments.builtin`. The
 runner trains each arm's seeds in one compiled program, evaluates every seed's best and latest
 checkpoint on MJX and in MuJoCo's C engine and under a perturbation set with evaluate.py's
 machinery, and writes results.json (every seed's numbers and curves, the spec, the git revision,
 the machine), report.md (mean, IQM and 95% stratified-bootstrap intervals over seeds, from
 rliable; P(A > B) for the spec's pairs) and figures. Run again, the same command continues where
-it stopped; a changed spec is refused.
+it stopped. Runs are stored by the hash of their whole config: an arm whose config changed (a new
+default under it) is another arm, trained anew.
 
 Files: the trained runs and their evaluations in `<root>/store/` (default root: runs/experiments,
 ignored by git), the experiment's spec.json and results.json in `<root>/<name>/`, and report.md,
 results.json and the figures also in --report-dir (default: `<root>/<name>/`; the committed ones
-are under benchmarks/results/<name>/).
+are under experiments/claims/<name>/ and experiments/levers/<name>/).
 
-A spec file is the JSON of `bipedjax.experiment.Experiment`: {"name", "description", "arms":
-[{"name", "overrides": {"reward.name": "r2"}, "preset": null}], "seeds": [0, 1], "total_steps",
-"protocol": {"episodes", "seed", "checkpoints", "backends", "perturbations": [{"name", "family",
-"size", "overrides": ["physics.friction=0.5"]}], "overrides": ["randomize.enabled=true"]}, "pairs": [["a", "b"]], "train": {"eval_interval": ...}}.
+A spec file is the JSON of `bipedjax.experiments.spec.Experiment`: {"name", "description", "arms":
+[{"name", "preset": "default", "overrides": {"reward.name": "r2", "reward.scales.yaw_sq": -1}}],
+"seeds": [0, 1], "total_steps", "protocol": {"episodes", "seed", "checkpoints", "backends",
+"perturbations": [{"name", "family", "size", "overrides": ["physics.friction=0.5"]}],
+"overrides": ["randomize.stds.mass=0.1"]}, "pairs": [["a", "b"]], "train": {"eval_interval": ...}}.
 """
 
 from __future__ import annotations
@@ -37,9 +40,11 @@ from pathlib import Path
 from typing import List, Optional
 
 import bipedjax  # noqa: F401  (chooses mujoco's GL backend before anything imports mujoco)
-from bipedjax import devices, experiment_report
-from bipedjax.experiment import ExperimentError, experiment_from_dict, run
-from bipedjax.experiments import EXPERIMENTS, PAPER_VALUES
+from bipedjax.experiments import report as experiment_report
+from bipedjax.experiments.builtin import EXPERIMENTS, PAPER_VALUES
+from bipedjax.experiments.runner import run
+from bipedjax.experiments.spec import ExperimentError, experiment_from_dict
+from bipedjax.training import devices
 
 
 def parse_args(argv: Optional[List[str]]) -> argparse.Namespace:
@@ -54,7 +59,7 @@ def parse_args(argv: Optional[List[str]]) -> argparse.Namespace:
     p.add_argument("--no-train", action="store_true", help="only evaluate and report what is trained already")
     p.add_argument("--list", action="store_true", help="list the built-in experiments and exit")
     # auto, as train.py's default: on a 2-core CPU, 4 seeds on 2 host devices train at about 2.5x
-    # the agent steps/s of the one-device program (walking.md); the layout is not in a store key
+    # the agent steps/s of the one-device program; the layout is not in a store key
     p.add_argument("--devices", default="auto",
                    help="devices to lay each run's seeds over, N or auto (one per physical core on a CPU host: XLA "
                         "host devices; every GPU), where the seeds divide; default auto")
@@ -80,9 +85,11 @@ def main(argv: Optional[List[str]] = None) -> int:
     try:
         if args.spec is not None:
             try:
-                exp = experiment_from_dict(json.loads(args.spec.read_text()))
+                data = json.loads(args.spec.read_text())
             except (OSError, json.JSONDecodeError) as err:
                 raise ExperimentError(f"cannot read the spec {args.spec}: {err}") from None
+            # a results folder's spec.json (the runner's record: the spec and its arms' configs) runs as its spec
+            exp = experiment_from_dict(data.get("experiment", data) if isinstance(data, dict) else data)
         elif args.name in EXPERIMENTS:
             exp = EXPERIMENTS[args.name]
         else:
@@ -110,6 +117,6 @@ def main(argv: Optional[List[str]] = None) -> int:
 
 if __name__ == "__main__":
     code = main()
-    from bipedjax.checkpoint import exit_process  # imported by main already
+    from bipedjax.runs.checkpoint import exit_process  # imported by main already
 
     exit_process(code)

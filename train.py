@@ -1,47 +1,35 @@
 """Train DDPG or TD3 on the biped: all envs act, step, store and learn inside jit-compiled chunks.
 
   python train.py                                   # the default run (the machine's devices: --devices auto); ckpt/
-  python train.py --devices 1                       # the one-device program
+  python train.py --preset paper                    # the paper's settings (DDPG of its Table 1, r3 as printed)
   python train.py --num-envs 64 --total-steps 200000 --ckpt-dir runs/a --seed 1
-  python train.py --algo td3 --policy-delay 2 --target-noise 0.2 --target-noise-clip 0.5
-  python train.py --reward r1 --noise gaussian --env-sigma-range 0.05 0.4 --actor-lr 3e-4
-  python train.py --sigma 0.2 --env-sigma-range     # one OU sigma in every env (the paper's) instead of the mixed default
+  python train.py --algo ddpg                       # or td3 (the default), td3c51
+  python train.py --reward r1 --reward-scales yaw_sq=-1 feet_air_time=5   # a named reward, its scales changed
+  python train.py --randomize.stds friction=0.3 mass=0.1   # parameter noise: a std per kind (none: no values)
   python train.py --num-seeds 4                     # 4 agents in one program: ckpt/seed_<k>/
-  python train.py --eval-interval 100000            # evaluate as it trains; best checkpoint in ckpt/best/
-  python train.py --resume ckpt/ --total-steps 4000000   # continue a run (its saved config; TD target bounded past 2.0M)
-  python train.py --resume ckpt/ --total-steps 4000000 --lr-anneal-to 1   # ... keeping the learning rates constant past 2.0M
-  python train.py --preset paper                    # the paper's settings (bipedjax.config.PAPER)
-  python train.py --reward r1 --no-normalize-observations --actor-mirror-loss 0   # the default before 2026-12-21
-  python train.py --num-seeds 2 --devices 2         # 2 seeds on 2 devices (CPU: 2 XLA host devices)
+  python train.py --resume ckpt/ --total-steps 4000000   # continue a run with its saved config
+  python train.py --devices 1                       # the one-device program
   python train.py --devices auto --parallel data    # envs, replay and minibatches split over the devices
-  python train.py --resume ckpt/ --devices 1        # resume on another device count
 
-Training and learner options are flat (--num-envs, --total-steps, --seed, --num-seeds,
---ckpt-dir, --resume, --save-replay, --algo, --noise, --sigma, --actor-lr, --batch-size, ...);
-the env, reward and parameter-noise options are nested (--env.episode-seconds, --reward.name,
---randomize.friction-std, ...). --reward NAME is short for --reward.name NAME, and the dotted
-names of the flat options work too (--train.num-envs = --num-envs). --preset paper starts from the
-paper's settings (DDPG of its Table 1, r3, the MathWorks example's options and reset) instead of
-the defaults (`bipedjax.presets`); other flags still apply on top. --algo ddpg|td3|td3c51 picks
-the learner; each learner's own options (--policy-delay, --num-atoms, ...) are flat like the rest.
---devices N|auto spreads the run over N devices (on a CPU host: N XLA host devices, set here before
-jax starts; auto, the default here: one per physical core, or every GPU) and --parallel
-data|seeds|pipeline|auto says how (bipedjax.devices; auto: seeds on the mesh when they fill it,
-else the pipeline on 2 devices, else data); a resume takes them from this command line, not
-from the saved run.
+Training and learner options are flat (--num-envs, --total-steps, --seed, --algo, --actor-lr,
+--sigma, ...); the env, reward and parameter-noise options are nested (--env.episode-seconds,
+--reward.name, --randomize.stds, ...). --reward NAME is short for --reward.name NAME, and
+--reward-scales TERM=VALUE ... sets reward.scales (the terms: bipedjax.config.reward.TERM_NAMES).
+--preset NAME starts from a named configuration (bipedjax.config.presets: default, paper,
+default-2026-12-17) instead
+of the defaults; other flags apply on top. --devices N|auto spreads the run over N devices (on a
+CPU host: N XLA host devices, set here before jax starts; auto, the default here: one per
+physical core, or every GPU) and --parallel data|seeds|pipeline|auto says how; a resume takes
+them from this command line, not from the saved run.
 --distributed joins a run of several processes (hosts) through jax.distributed.initialize:
 --coordinator HOST:PORT, --num-processes N and --process-id I, or the variables
-JAX_COORDINATOR_ADDRESS, JAX_NUM_PROCESSES and JAX_PROCESS_ID, or a SLURM job's own (see the
-README); every process runs the same command, --devices counts all processes' devices (on CPU
-hosts each gets its share as XLA host devices), process 0 writes the logs and evaluations.
+JAX_COORDINATOR_ADDRESS, JAX_NUM_PROCESSES and JAX_PROCESS_ID, or a SLURM job's own (see
+docs/devices.md); every process runs the same command, process 0 writes the logs and evaluations.
 --total-steps counts agent steps summed over all envs. With --resume DIR the saved run's config
-is the default for every option; only total_steps, the log, checkpoint and evaluation settings,
-max_to_keep, progress, tensorboard, save_replay, the learning-rate annealing (--lr-anneal-to,
---lr-anneal-start, --lr-anneal-steps) and the critic's loss and target bound (--critic-huber-delta,
---critic-target-range, --critic-target-range-from) may differ (a change of --algo or of any
-learning setting is refused), and new checkpoints and logs go to DIR (or to --ckpt-dir, when
-given). Bad values are refused before anything compiles, with a one-line message and exit
-code 2.
+is the default for every option; only the host's settings (budget, logs, checkpoints,
+evaluation, progress), the layout, the learning-rate schedule and the TD target's bound may
+differ, and new checkpoints and logs go to DIR (or to --ckpt-dir, when given). Bad values are
+refused before anything compiles, with a one-line message and exit code 2.
 """
 
 from __future__ import annotations
@@ -54,14 +42,12 @@ from typing import List, NamedTuple, Optional
 CLI_DEFAULTS = {"train.devices": "auto"}
 """Where train.py's defaults differ from the library's `Config()`: the run spreads over this
 machine's devices (one XLA host device per physical core on a CPU host, every GPU), laid out as
-`--parallel auto` says; on this project's 2-core CPU the pipeline, 1.38x the one-device program
-(benchmarks/results/modes.md), and its walk held over seeds 0-2 (benchmarks/results/pipeline/).
+`--parallel auto` says; on a 2-core CPU the actor/learner pipeline (benchmarks/results/modes/).
 `--devices 1` runs the one-device program."""
-ALIASES = {"--reward": "--reward.name"}
+ALIASES = {"--reward": "--reward.name", "--reward-scales": "--reward.scales"}
 """Flat names for nested options."""
-FLAT_GROUPS = ("train", "agent", "exploration", "algos")
-"""Config groups whose options are flat; their dotted names (--train.num-envs, --algos.td3.policy-delay)
-are accepted too."""
+FLAT_GROUPS = ("train", "agent", "exploration")
+"""Config groups whose options are flat; their dotted names (--train.num-envs) are accepted too."""
 
 
 class UsageError(Exception):
@@ -75,8 +61,6 @@ def _expand_aliases(argv: List[str]) -> List[str]:
         for group in FLAT_GROUPS:
             if name.startswith(f"--{group}."):
                 name = "--" + name[len(group) + 3:]
-                if group == "algos":  # --algos.<learner>.<option>: the options are flat across learners
-                    name = "--" + name[2:].partition(".")[2]
         name = ALIASES.get(name, name)
         out.append(name + eq + value if arg.startswith("--") else arg)
     return out
@@ -130,17 +114,17 @@ def parse_config(argv: List[str]):
     """The validated Config from the command line (UsageError on a bad value)."""
     import tyro
 
-    from bipedjax.checkpoint import load_config
     from bipedjax.config import LAYOUT_FIELDS, Config, TrainConfig
-    from bipedjax.config_io import replace_paths
-    from bipedjax.presets import PRESETS, preset
+    from bipedjax.config.io import replace_paths
+    from bipedjax.config.presets import PRESETS, preset
+    from bipedjax.runs.checkpoint import load_config
 
     argv = _expand_aliases(argv)
     preset_name = _flag_value(argv, "--preset")
     if "--preset" in argv and preset_name is None:
         raise UsageError(f"--preset needs a name: {', '.join(PRESETS)}")
     argv = _without_flag(argv, "--preset")
-    default = replace_paths(Config() if preset_name is None else preset(preset_name), CLI_DEFAULTS)
+    default = replace_paths(preset("default" if preset_name is None else preset_name), CLI_DEFAULTS)
     resume = _flag_value(argv, "--resume")
     if resume is not None:
         if preset_name is not None:
@@ -160,9 +144,8 @@ def parse_config(argv: List[str]):
     if config.train.resume is not None and config.train.resume != resume:
         raise UsageError("--resume must be given as a flag value, e.g. --resume ckpt/")
     explore, base = config.exploration, default.exploration
-    if (explore.env_sigma_range and explore.sigma != base.sigma and explore.env_sigma_range == base.env_sigma_range
-            and explore.sigma_min == 0.0):
-        # with mixed exploration and no floor sigma cancels out of every env's std: refused, not ignored
+    if explore.env_sigma_range and explore.sigma != base.sigma and explore.env_sigma_range == base.env_sigma_range:
+        # with mixed exploration sigma cancels out of every env's std: refused, not ignored
         raise UsageError(f"--exploration.sigma {explore.sigma:g} changes nothing while exploration.env_sigma_range "
                          f"{explore.env_sigma_range} gives each env its noise std (mixed exploration, the default): "
                          "set the range (--env-sigma-range LOW HIGH), or give it no values for one sigma in every "
@@ -204,10 +187,10 @@ def process_flags(argv: List[str]):
 
 def host_devices(argv: List[str], processes: Optional[Processes] = None) -> None:
     """Give this process the XLA host (CPU) devices `--devices` asks for, before anything starts
-    jax's backend (`bipedjax.devices.set_host_devices`; auto: one per physical core; in a
+    jax's backend (`bipedjax.training.devices.set_host_devices`; auto: one per physical core; in a
     distributed run N counts every process's devices, so each gets N / processes). A value that
     is not a count is left to the parser's one-line error."""
-    from bipedjax import devices
+    from bipedjax.training import devices
 
     value = _flag_value(_expand_aliases(argv), "--devices")
     if value is None:
@@ -231,14 +214,14 @@ def main(argv: Optional[List[str]] = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     import bipedjax  # noqa: F401  (quiets mujoco.mjx's import-time notice)
 
-    from bipedjax.checkpoint import CheckpointError
     from bipedjax.config import ConfigError
+    from bipedjax.runs.checkpoint import CheckpointError
 
     try:
         argv, processes = process_flags(argv)
         host_devices(argv, processes)
         if processes is not None:
-            from bipedjax import devices
+            from bipedjax.training import devices
 
             try:
                 devices.distributed_init(*processes)
@@ -246,7 +229,7 @@ def main(argv: Optional[List[str]] = None) -> int:
                 raise UsageError(f"--distributed: could not join the run ({type(err).__name__}: "
                                  f"{str(err).strip().splitlines()[0][:300] if str(err).strip() else ''})") from err
         config = parse_config(argv)
-        from bipedjax.trainer import run
+        from bipedjax.training.trainer import run
 
         run(config)
     except (UsageError, ConfigError, CheckpointError) as err:
@@ -257,6 +240,6 @@ def main(argv: Optional[List[str]] = None) -> int:
 
 if __name__ == "__main__":
     code = main()
-    from bipedjax.checkpoint import exit_process  # imported by main already
+    from bipedjax.runs.checkpoint import exit_process  # imported by main already
 
     exit_process(code)

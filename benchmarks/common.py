@@ -38,7 +38,16 @@ with contextlib.redirect_stdout(io.StringIO()):
 import jax  # noqa: E402  (after bipedjax: see above)
 
 from bipedjax.config import Config  # noqa: E402
-from bipedjax.config_io import replace_path  # noqa: E402
+from bipedjax.config.io import replace_path  # noqa: E402
+
+RESULTS = REPO / "benchmarks" / "results"
+"""The committed results, one folder per script (`results_dir`)."""
+
+
+def results_dir(script: str) -> Path:
+    """Where a script's full run writes by default: benchmarks/results/<script>/ (--quick writes
+    nothing unless told where)."""
+    return RESULTS / script
 
 QUICK_NUM_ENVS = (16,)
 """--quick batch sizes (env_sps.py, train_sps.py, run.py): one small batch, the same in every part
@@ -50,7 +59,7 @@ QUICK_STEPS_PER_CALL = 4
 """--quick agent steps per timed call: the physics part's scan of env steps and the training
 part's chunk iterations, equal for the same reason."""
 QUICK_REPLAY_CAPACITY = 4096
-"""--quick replay capacity (train_sps.py, learner_sps.py, peers.py, run.py's memory part)."""
+"""--quick replay capacity (train_sps.py, peers.py, run.py's memory part; studies/learner_speed)."""
 QUICK_TRAINING: Dict[str, Any] = {
     "train.num_envs": QUICK_NUM_ENVS[0],
     "train.chunk_iterations": QUICK_STEPS_PER_CALL,
@@ -58,7 +67,7 @@ QUICK_TRAINING: Dict[str, Any] = {
     "train.replay_capacity": QUICK_REPLAY_CAPACITY,
 }
 """The --quick training run, as `bench_config` settings: one small batch, short chunks, no warm-up
-(every timed iteration learns), a small buffer. train_sps.py --quick, learner_sps.py --quick and
+(every timed iteration learns), a small buffer. train_sps.py --quick, studies/learner_speed --quick and
 peers.py --quick train at it, and run.py --quick's memory part passes the same settings to
 train.py (`train_args`), so that its child runs the very program the training part compiled (to be
 loaded from the compilation cache: `run.short_training_args` says why it is not yet)."""
@@ -207,19 +216,18 @@ def write_outputs(tag: str, result: Mapping, text: str, json_path: Optional[str]
         write_json(json_path, result)
         log(f"[{tag}] wrote {json_path}")
     if md_path:
-        with open(md_path, "w") as f:
-            f.write(text + "\n")
+        Path(md_path).parent.mkdir(parents=True, exist_ok=True)
+        Path(md_path).write_text(text + "\n")
         log(f"[{tag}] wrote {md_path}")
 
 
 def random_transitions(rows: int, seed: int = 0):
     """`rows` random transitions of the biped's shapes (a stand-in replay for timing updates)."""
-    import jax
     import jax.numpy as jnp
 
-    from bipedjax.replay import Transition
-    from bipedjax.robot import ACTION_SIZE
-    from bipedjax.task import OBS_SIZE
+    from bipedjax.agents.replay import Transition
+    from bipedjax.envs.robot import ACTION_SIZE
+    from bipedjax.envs.task import OBS_SIZE
 
     k = jax.random.split(jax.random.PRNGKey(seed), 4)
     return Transition(obs=jax.random.normal(k[0], (rows, OBS_SIZE)),

@@ -1,8 +1,8 @@
 """Physics throughput: bare batched `mjx.step`, the full env step, and MuJoCo C, in one run.
 
-    python benchmarks/env_sps.py                      # num_envs 64 256 1024 4096
-    python benchmarks/env_sps.py --num-envs 1024 --profile   # + where the env's extra time goes
-    python benchmarks/env_sps.py --quick --json /tmp/env_sps.json
+    python benchmarks/env_sps.py                      # num_envs 64 256 1024 4096: results/env_sps/env_sps.*
+    python benchmarks/env_sps.py --num-envs 1024 --profile   # + where the env's extra time goes: env_profile_1024.*
+    python benchmarks/env_sps.py --quick --json /tmp/env_sps.json   # --quick writes only what it is told to
 
 Lines (same model, same solver settings, same random actions, same standing start states):
   bare_mjx   `jax.vmap` of `substeps` x `mjx.step(model, data)` on the nominal model, nothing else.
@@ -42,8 +42,8 @@ import numpy as np  # noqa: E402
 from mujoco import mjx, rollout  # noqa: E402
 
 import bipedjax  # noqa: E402
-from bipedjax.randomize import apply_params  # noqa: E402
-from bipedjax.robot import ACTION_SIZE  # noqa: E402
+from bipedjax.envs.randomize import apply_params  # noqa: E402
+from bipedjax.envs.robot import ACTION_SIZE  # noqa: E402
 
 DEFAULT_NUM_ENVS = (64, 256, 1024, 4096)
 
@@ -292,7 +292,7 @@ def _key(line: str) -> str:
 def settings(env: bipedjax.BipedEnv, steps_per_call: int, repeats: int) -> Dict[str, object]:
     m = env.task.mj_model
     return {
-        "model": os.path.relpath(env.config.env.model_path, common.REPO) if env.config.env.model_path.startswith(str(common.REPO)) else env.config.env.model_path,
+        "model": env.config.env.model_path,  # relative to the checkout unless the run named another file
         "physics_dt": float(m.opt.timestep),
         "substeps": env.config.env.substeps,
         "solver": mujoco.mjtSolver(m.opt.solver).name,
@@ -301,7 +301,7 @@ def settings(env: bipedjax.BipedEnv, steps_per_call: int, repeats: int) -> Dict[
         "integrator": mujoco.mjtIntegrator(m.opt.integrator).name,
         "cone": mujoco.mjtCone(m.opt.cone).name,
         "contact_pairs": int(m.npair),
-        "randomize_enabled": env.config.randomize.enabled,
+        "randomize_stds": dict(env.config.randomize.stds),
         "steps_per_call": steps_per_call,
         "repeats": repeats,
         "actions": "uniform random in [-1, 1], held for substeps physics steps",
@@ -322,13 +322,13 @@ def profile_env(env: bipedjax.BipedEnv, num_envs: int, steps_per_call: int, repe
     bare_per_env      + each env's randomized model fields (`apply_params` inside the vmap)
     env_no_reset      the env step with auto_reset=False (+ obs, rewards, termination, blow-up)
     env               the full env step (+ auto-reset: a fresh reset computed and selected per step)
-    env_no_noise      the full env step with randomize.enabled=False (factors 1, still per env)
+    env_no_noise      the full env step without parameter noise (randomize.stds {}: factors 1, still per env)
     Also XLA's cost analysis (flops, bytes accessed) of each compiled program.
     """
     substeps = env.config.env.substeps
     states = standing_states(env, num_envs, seed)
     actions = random_actions(num_envs, steps_per_call, seed + 1)
-    env_quiet = bipedjax.BipedEnv(common.bench_config({"randomize.enabled": False}, base=env.config))
+    env_quiet = bipedjax.BipedEnv(common.bench_config({"randomize.stds": {}}, base=env.config))
     states_quiet = standing_states(env_quiet, num_envs, seed)
     programs = {
         "bare_mjx": (make_bare_chunk(env.mjx_model, substeps), (states.pipeline_state, actions)),
@@ -459,27 +459,46 @@ def verdict(rows: Sequence[Dict[str, object]], target: float = 1.10) -> List[str
     return out
 
 
+def markdown(result: Dict[str, object]) -> str:
+    """The table, the verdict lines and, with --profile, the variants' and stages' tables."""
+    out = [table(result["rows"]), "", *verdict(result["rows"])]
+    if "profile" in result:
+        out += ["", common.markdown_table(
+            ["variant", "physics/s", "time / bare", "time / bare (paired)", "GFLOP per call", "compile s"],
+            [[v["variant"], v["physics_sps"], v["time_over_bare"], v["time_over_bare_paired"],
+              v.get("flops", float("nan")) / 1e9, v["compile_s"]] for v in result["profile"]])]
+        st = result["stages"]
+        out += ["", f"mjx.step stages at num_envs {st['num_envs']} (one physics step "
+                    f"{st['seconds_per_physics_step'] * 1e3:.2f} ms for the batch):",
+                common.markdown_table(["stage", "ms per step", "share"],
+                                      [[s["stage"], s["seconds_per_step"] * 1e3, s["share"]] for s in st["stages"]])]
+    return "\n".join(out)
+
+
 def main(argv: Optional[Sequence[str]] = None) -> Dict[str, object]:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--num-envs", type=int, nargs="+", default=None, help="batch sizes (default 64 256 1024 4096)")
     p.add_argument("--steps-per-call", type=int, default=None, help=f"agent steps per timed call (default 8, quick {common.QUICK_STEPS_PER_CALL})")
     p.add_argument("--repeats", type=int, default=None, help="timed rounds, the median is reported (default 5, quick 3)")
     p.add_argument("--threads", type=int, default=None, help="mujoco.rollout threads (default: all cores)")
-    p.add_argument("--solver-iterations", type=int, default=None, help="override EnvConfig.solver_iterations")
-    p.add_argument("--ls-iterations", type=int, default=None, help="override EnvConfig.solver_ls_iterations")
-    p.add_argument("--model", default=None, help="override EnvConfig.model_path")
+    p.add_argument("--model", default=None, help="another MJCF file (env.model_path; its <option> holds the solver's settings)")
     p.add_argument("--profile", action="store_true",
                    help="also time env variants and mjx.step's stages at the largest batch")
     p.add_argument("--quick", action="store_true", help=f"tiny run: num_envs {common.QUICK_NUM_ENVS}, 3 repeats")
-    p.add_argument("--json", default=None, help="write the figures as JSON here")
+    p.add_argument("--json", default=None, help="write the figures as JSON here (default: results/env_sps/env_sps.json, "
+                                                "with --profile env_profile_<num_envs>.json; --quick: none)")
+    p.add_argument("--md", default=None, help="write the tables here (default: beside the default JSON)")
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args(argv)
 
     num_envs = args.num_envs or (common.QUICK_NUM_ENVS if args.quick else DEFAULT_NUM_ENVS)
     steps = args.steps_per_call or (common.QUICK_STEPS_PER_CALL if args.quick else 8)
     repeats = args.repeats or (3 if args.quick else 5)
+    if not args.quick:
+        stem = common.results_dir("env_sps") / (f"env_profile_{max(num_envs)}" if args.profile else "env_sps")
+        args.json = args.json or str(stem.with_suffix(".json"))
+        args.md = args.md or str(stem.with_suffix(".md"))
     env = bipedjax.BipedEnv(common.bench_config({
-        "env.solver_iterations": args.solver_iterations, "env.solver_ls_iterations": args.ls_iterations,
         "env.model_path": os.path.abspath(args.model) if args.model is not None else None}))
 
     machine = common.machine_info()
@@ -491,29 +510,12 @@ def main(argv: Optional[Sequence[str]] = None) -> Dict[str, object]:
                    f"  C {rows[-1]['mujoco_c_physics_sps']:,.0f} physics steps/s")
     result = {"machine": machine, "versions": common.versions(), "settings": settings(env, steps, repeats),
               "rows": rows}
-    print(table(rows))
-    print()
-    for line in verdict(rows):
-        print(line)
     if args.profile:
         n = max(num_envs)
         common.log(f"[env_sps] profiling at num_envs {n} ...")
         result["profile"] = profile_env(env, n, steps, repeats, args.seed)
         result["stages"] = profile_stages(env, n, max(repeats, 5), args.seed)
-        print()
-        print(common.markdown_table(
-            ["variant", "physics/s", "time / bare", "time / bare (paired)", "GFLOP per call", "compile s"],
-            [[v["variant"], v["physics_sps"], v["time_over_bare"], v["time_over_bare_paired"],
-              v.get("flops", float("nan")) / 1e9, v["compile_s"]] for v in result["profile"]]))
-        print()
-        st = result["stages"]
-        print(f"mjx.step stages at num_envs {st['num_envs']} (one physics step "
-              f"{st['seconds_per_physics_step'] * 1e3:.2f} ms for the batch):")
-        print(common.markdown_table(["stage", "ms per step", "share"],
-                                    [[s["stage"], s["seconds_per_step"] * 1e3, s["share"]] for s in st["stages"]]))
-    if args.json:
-        common.write_json(args.json, result)
-        common.log(f"[env_sps] wrote {args.json}")
+    common.write_outputs("env_sps", result, markdown(result), args.json, args.md)
     return result
 
 

@@ -1,8 +1,8 @@
 """The device check for a machine with accelerators: the same code as on the CPU, on its GPUs.
 
     pip install -e . "jax[cuda12]==0.9.2"          # the jax this project pins, with its CUDA plugin
-    python benchmarks/gpu.py --out gpu_results/      # about 10 minutes on one H100
-    python benchmarks/gpu.py --out gpu_results/ --quick
+    python benchmarks/gpu.py                         # about 10 minutes on one H100: benchmarks/results/gpu/
+    python benchmarks/gpu.py --quick --out /tmp/gpu  # --quick writes only where it is told to
 
 Runs, on whatever accelerator jax sees (it refuses to run on a CPU-only jax, where modes.py is the
 benchmark), and writes `<out>/gpu.json` and `<out>/gpu.md`:
@@ -55,7 +55,7 @@ def physics(num_envs: int, steps: int, repeats: int) -> Dict[str, Any]:
 
 
 def short_run(num_envs: int, total_steps: int) -> Dict[str, Any]:
-    from bipedjax import trainer
+    from bipedjax.training import trainer
 
     with tempfile.TemporaryDirectory() as run_dir:
         cfg = common.bench_config({"train.num_envs": num_envs, "train.total_steps": total_steps,
@@ -72,7 +72,8 @@ def short_run(num_envs: int, total_steps: int) -> Dict[str, Any]:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", required=True, help="folder for gpu.json and gpu.md")
+    p.add_argument("--out", default=None, help="folder for gpu.json and gpu.md (default benchmarks/results/gpu; "
+                                               "--quick: none)")
     p.add_argument("--num-envs", type=int, nargs="+", default=None)
     p.add_argument("--iterations", type=int, default=None, help="training iterations per timed call (default 20)")
     p.add_argument("--repeats", type=int, default=None)
@@ -99,8 +100,6 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         result["training"] += modes.measure_training(names, n, iterations, repeats, quick=False)
     common.log(f"[gpu] short run: {train_steps:,} agent steps at {args.train_envs} envs ...")
     result["run"] = short_run(args.train_envs, train_steps)
-    os.makedirs(args.out, exist_ok=True)
-    common.write_json(os.path.join(args.out, "gpu.json"), result)
     text = "\n".join([
         f"# The device check on {result['devices'][0]} ({count} device(s))", "",
         common.markdown_table(["num_envs", "env agent steps/s", "physics steps/s", "compile s"],
@@ -111,10 +110,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                                 r["updates_per_s"], r["compile_s"]] for r in result["training"]]), "",
         f"Short run: {result['run']['total_steps']:,} agent steps at {args.train_envs} envs in "
         f"{result['run']['wall_s']:.0f} s ({result['run']['agent_sps_overall']:,.0f} agent steps/s overall, "
-        f"compile {result['run']['compile_s']:.0f} s).", ""])
-    with open(os.path.join(args.out, "gpu.md"), "w") as f:
-        f.write(text)
-    print(text)
+        f"compile {result['run']['compile_s']:.0f} s)."])
+    out = args.out or (None if args.quick else str(common.results_dir("gpu")))
+    common.write_outputs("gpu", result, text, out and os.path.join(out, "gpu.json"), out and os.path.join(out, "gpu.md"))
     return 0
 
 

@@ -2,9 +2,9 @@
 steps/s, updates/s and cores busy of each layout at 1 and 2 devices, at 64, 256 and 1,024 envs,
 in one run.
 
-    python benchmarks/modes.py                     # writes nothing
-    python benchmarks/modes.py --json benchmarks/results/modes.json --md benchmarks/results/modes.md
-    python benchmarks/modes.py --quick             # a smoke run at tiny sizes (its timings are not figures)
+    python benchmarks/modes.py                     # writes benchmarks/results/modes/modes.{json,md}
+    python benchmarks/modes.py --json /tmp/modes.json --md /tmp/modes.md
+    python benchmarks/modes.py --quick             # a smoke run at tiny sizes, writes nothing (its timings are not figures)
 
 A process sees several XLA host devices only when `--xla_force_host_platform_device_count` is set
 before jax starts, so each device count runs in a fresh subprocess of this script:
@@ -16,22 +16,24 @@ before jax starts, so each device count runs in a fresh subprocess of this scrip
              the replay and every minibatch split over both, the gradients averaged) and `seeds`
              (two seeds on the mesh, one per device, no collective), `pipeline` (one seed, the
              actor's and the learner's programs on one device each, dispatched at once:
-             `bipedjax.pipeline`); and the physics rows of
-             `sharding.py` (bare `mjx.step` and the env step on device 0 and sharded over both,
-             and MuJoCo C) at each --num-envs.
+             `bipedjax.training.pipeline`); and the physics rows (`measure_physics`: bare
+             `mjx.step` and the env step on device 0 and sharded over both, and MuJoCo C) at
+             each --num-envs.
   2 devices, one thread per program   `single` and `pipeline` again in a process with
              `CPU_PIPELINE_FLAGS` (each program's ops on one thread, the usual setting of
              actor/learner designs): does limiting the threads help the pipeline?
 
-Every training row is the training chunk of `bipedjax.program.make_train` at the default config
+Every training row is the training chunk of `bipedjax.training.program.make_train` at the default config
 but for num_envs, `--iterations` iterations per call and no warm-up (every timed iteration
 learns: `train.updates_per_step` updates of the default minibatch). Within a subprocess all rows
 of one num_envs are compiled first (`common.compile_timed`), then timed in interleaved rounds
-after a warm-up call (`sharding.time_with_cores`: medians of `--repeats`, each call ended by
+after a warm-up call (`time_with_cores`: medians of `--repeats`, each call ended by
 block_until_ready); "cores busy" is the process's CPU seconds over the wall seconds of a call.
 Seed-steps/s are agent steps summed over the seeds (and envs); physics steps/s = that x
 `env.substeps`. Ratios are read within one subprocess (interleaved, the same machine load):
 `seeds / vmap2` is the runner's gain from the mesh, `data / single` the default run's.
+
+This supersedes the sharding study (studies/sharding/), whose physics rows it keeps.
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ import os
 import subprocess
 import sys
 import time
-from typing import Any, Dict, List, Optional, Sequence
+from typing import Any, Callable, Dict, List, Mapping, NamedTuple, Optional, Sequence
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
@@ -65,6 +67,118 @@ THREADED = ("single", "pipeline")
 (`CPU_PIPELINE_FLAGS`): does limiting the threads help the pipeline?"""
 
 
+# ---------------------------------------------------------------------------------------------
+# Timing with the cores busy, and the physics rows (first written for the sharding study)
+# ---------------------------------------------------------------------------------------------
+class Timed(NamedTuple):
+    seconds: List[float]  # wall seconds of each timed call
+    cores_busy: float  # median over the calls of CPU seconds / wall seconds
+
+
+def time_with_cores(thunks: Mapping[str, Callable[[], object]], repeats: int) -> Dict[str, Timed]:
+    """`common.time_interleaved` of the thunks (one warm-up call each), with the process's CPU
+    time of every timed call."""
+    import common
+    import jax
+    import numpy as np
+
+    cpu: Dict[str, List[float]] = {name: [] for name in thunks}
+
+    def with_cpu(name, fn):
+        def run():
+            start = time.process_time()
+            out = jax.block_until_ready(fn())
+            cpu[name].append(time.process_time() - start)
+            return out
+        return run
+
+    seconds = common.time_interleaved({k: with_cpu(k, f) for k, f in thunks.items()}, repeats)
+    # the warm-up call is cpu[name][0]
+    return {k: Timed(s, float(np.median(np.array(cpu[k][1:]) / np.array(s)))) for k, s in seconds.items()}
+
+
+def measure_physics(env, num_envs: int, steps: int, repeats: int) -> Dict[str, object]:
+    """One row: bare mjx.step and the env step on device 0 and sharded over all devices (the env
+    axis split by a `NamedSharding`; no communication: every env is independent), and MuJoCo C
+    (`mujoco.rollout`, all cores); physics steps/s, spread, cores busy and raw seconds of each,
+    compile seconds."""
+    import common
+    import env_sps
+    import jax
+    import numpy as np
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    devices = jax.devices()
+    if num_envs % len(devices):
+        raise ValueError(f"num_envs {num_envs} must be a multiple of the {len(devices)} devices")
+    mesh = Mesh(np.array(devices), ("envs",))
+
+    def sharded(tree, axis: int = 0):
+        """Every array with a batch axis (at `axis`) split over the mesh; scalars replicated."""
+        def put(x):
+            spec = PartitionSpec() if np.ndim(x) <= axis else PartitionSpec(*([None] * axis + ["envs"]))
+            return jax.device_put(x, NamedSharding(mesh, spec))
+        return jax.tree.map(put, tree)
+
+    def on_device0(tree):
+        return jax.tree.map(lambda x: jax.device_put(x, devices[0]), tree)
+
+    substeps = env.config.env.substeps
+    states = env_sps.standing_states(env, num_envs)
+    actions = env_sps.random_actions(num_envs, steps)
+    args = {
+        "bare_1dev": (env_sps.make_bare_chunk(env.mjx_model, substeps), on_device0((states.pipeline_state, actions))),
+        "bare_sharded": (env_sps.make_bare_chunk(env.mjx_model, substeps),
+                         (sharded(states.pipeline_state), sharded(actions, axis=1))),
+        "env_1dev": (env_sps.make_env_chunk(env), on_device0((states, actions))),
+        "env_sharded": (env_sps.make_env_chunk(env), (sharded(states), sharded(actions, axis=1))),
+    }
+    compiled = {name: common.compile_timed(fn, *a) for name, (fn, a) in args.items()}
+    c = env_sps.CRollout(env.task.mj_model, np.asarray(states.pipeline_state.qpos, np.float64), np.asarray(actions),
+                         substeps)
+    thunks: Dict[str, Callable[[], object]] = {
+        name: (lambda f=compiled[name].program, a=a: f(*a)) for name, (_, a) in args.items()}
+    thunks["mujoco_c"] = c
+    try:
+        timed = time_with_cores(thunks, repeats)
+    finally:
+        c.close()
+    row: Dict[str, object] = {"num_envs": num_envs, "devices": len(devices), "steps_per_call": steps}
+    mjx_steps = num_envs * steps * substeps
+    for name, t in timed.items():
+        n = c.physics_steps if name == "mujoco_c" else mjx_steps
+        row[f"{name}_physics_sps"] = n / common.median(t.seconds)
+        row[f"{name}_spread"] = common.spread(t.seconds)
+        row[f"{name}_cores_busy"] = t.cores_busy
+        row[f"{name}_seconds"] = t.seconds
+        if name in compiled:
+            row[f"{name}_compile_s"] = compiled[name].seconds
+    for kind in ("bare", "env"):
+        row[f"{kind}_sharded_speedup"] = row[f"{kind}_sharded_physics_sps"] / row[f"{kind}_1dev_physics_sps"]
+        row[f"{kind}_sharded_over_mujoco_c"] = row[f"{kind}_sharded_physics_sps"] / row["mujoco_c_physics_sps"]
+    return row
+
+
+def physics_markdown(physics: Dict[str, Any]) -> str:
+    """The physics rows' table (`measure_physics`' rows of one process)."""
+    import common
+
+    rows, d = physics["rows"], physics["devices"]
+    return "\n".join([
+        f"## Physics: one XLA host device against the env batch sharded over {d}", "",
+        f"Physics steps/s, {physics['settings']['steps_per_call']} agent steps per call, median of "
+        f"{physics['settings']['repeats']} interleaved rounds.", "",
+        common.markdown_table(
+            ["num_envs", "bare 1 device", f"bare sharded ({d} dev)", "speedup", "env 1 device",
+             "env sharded", "speedup", "MuJoCo C rollout", "env sharded / C",
+             "cores busy (bare 1 dev / sharded / C)"],
+            [[r["num_envs"], r["bare_1dev_physics_sps"], r["bare_sharded_physics_sps"], r["bare_sharded_speedup"],
+              r["env_1dev_physics_sps"], r["env_sharded_physics_sps"], r["env_sharded_speedup"],
+              r["mujoco_c_physics_sps"], r["env_sharded_over_mujoco_c"],
+              f"{r['bare_1dev_cores_busy']:.2f} / {r['bare_sharded_cores_busy']:.2f} / "
+              f"{r['mujoco_c_cores_busy']:.2f}"] for r in rows]), ""])
+
+
 def _config(mode: str, num_envs: int, iterations: int, quick: bool):
     import common
 
@@ -78,11 +192,10 @@ def _config(mode: str, num_envs: int, iterations: int, quick: bool):
 def measure_training(modes: Sequence[str], num_envs: int, iterations: int, repeats: int, quick: bool) -> List[Dict]:
     """One row per mode at `num_envs`: every program compiled, then all timed interleaved."""
     import common
-    import sharding
 
     import jax
 
-    from bipedjax import pipeline, program
+    from bipedjax.training import pipeline, program
 
     states, compiled, configs = {}, {}, {}
     for mode in modes:
@@ -108,7 +221,7 @@ def measure_training(modes: Sequence[str], num_envs: int, iterations: int, repea
             return metrics, states[mode]  # the pipeline's learner ends with the carry, not the metrics
         return run
 
-    timed = sharding.time_with_cores({m: thunk(m) for m in modes}, repeats)
+    timed = time_with_cores({m: thunk(m) for m in modes}, repeats)
     rows = []
     for mode in modes:
         cfg, t = configs[mode], timed[mode]
@@ -134,7 +247,6 @@ def worker(devices: int, args, threaded: bool = False) -> Dict[str, Any]:
     import common
     import env_sps
     import jax
-    import sharding
 
     import bipedjax
 
@@ -149,7 +261,7 @@ def worker(devices: int, args, threaded: bool = False) -> Dict[str, Any]:
         rows = []
         for n in args.num_envs:
             common.log(f"[modes] physics, num_envs {n} on {devices} devices ...")
-            rows.append(sharding.measure_physics(env, n, args.steps_per_call, args.repeats))
+            rows.append(measure_physics(env, n, args.steps_per_call, args.repeats))
         out["physics"] = {"devices": devices, "settings": env_sps.settings(env, args.steps_per_call, args.repeats),
                           "rows": rows}
     return out
@@ -210,7 +322,6 @@ def summary(result: Dict[str, Any]) -> Dict[str, Any]:
 
 def markdown(result: Dict[str, Any]) -> str:
     import common
-    import sharding
 
     out = []
     today = {r["num_envs"]: r for w in result["workers"] if w["devices"] == 1 for r in w["training"]
@@ -228,7 +339,7 @@ def markdown(result: Dict[str, Any]) -> str:
                       r["agent_sps_per_seed"] / today[r["num_envs"]]["agent_sps_per_seed"]
                       if r["num_envs"] in today else None, r["compile_s"]] for r in w["training"]]), ""]
         if "physics" in w:
-            out += [sharding.markdown({"physics": w["physics"]}), ""]
+            out += [physics_markdown(w["physics"]), ""]
     s = result["summary"]
     out += ["## Against the targets", "",
             "- physics on 2 devices over 1 (bare mjx.step): "
@@ -253,8 +364,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument("--steps-per-call", type=int, default=None, help="physics agent steps per call (default 8)")
     p.add_argument("--repeats", type=int, default=None, help="timed calls, the median is reported (default 5)")
     p.add_argument("--quick", action="store_true", help="a smoke run at tiny sizes")
-    p.add_argument("--json", default=None, help="write the results as JSON here")
-    p.add_argument("--md", default=None, help="write the Markdown tables here")
+    p.add_argument("--json", default=None, help="write the results as JSON here (default results/modes/modes.json; "
+                                                "--quick: none)")
+    p.add_argument("--md", default=None, help="write the Markdown tables here (default results/modes/modes.md; --quick: none)")
     p.add_argument("--worker", type=int, default=None, help=argparse.SUPPRESS)
     p.add_argument("--threaded", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
@@ -272,6 +384,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     import common
     from bipedjax.config import Config
 
+    if not args.quick:
+        args.json = args.json or str(common.results_dir("modes") / "modes.json")
+        args.md = args.md or str(common.results_dir("modes") / "modes.md")
     result: Dict[str, Any] = {
         "machine": common.machine_info(), "versions": common.versions(),
         "settings": {"num_envs": list(args.num_envs), "iterations": args.iterations, "repeats": args.repeats,

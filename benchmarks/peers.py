@@ -7,10 +7,10 @@ Each trainer trains on the default task (`bipedjax.config.Config()`: reward, par
 20 s episodes) for the same wall-clock budget, counted from the moment it is asked to train
 (compilation included: the user waits for it too; the JAX trainers' compile seconds are
 reported separately), then its deterministic policy is evaluated by one evaluator for all:
-`bipedjax.rollout.rollout_mujoco` (the Gymnasium C-engine env, the same episode keys for every
-peer) and `bipedjax.eval_stats.episode_stats` (falls, forward speed).
+`bipedjax.evaluation.rollout.rollout_mujoco` (the Gymnasium C-engine env, the same episode keys
+for every peer) and `bipedjax.evaluation.stats.episode_stats` (falls, forward speed).
 
-  bipedjax_td3   bipedjax.program at the default config (its jitted chunk looped until the budget),
+  bipedjax_td3   bipedjax.training.program at the default config (its jitted chunk looped until the budget),
                  i.e. the default learner, `Config().agent.algo` (TD3): the entry is named after
                  it (`OURS`), and its settings record the algo it ran
   brax_sac       brax.training.agents.sac on our MJX `BipedEnv` (brax wraps it with its own episode
@@ -46,10 +46,12 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-import bipedjax.gym  # noqa: E402,F401  (registers bipedjax/Biped-v0 for SB3)
-from bipedjax import BipedEnv, eval_stats, program  # noqa: E402
+import bipedjax.envs.gym  # noqa: E402,F401  (registers bipedjax/Biped-v0 for SB3)
+from bipedjax import BipedEnv  # noqa: E402
 from bipedjax.config import Config  # noqa: E402
-from bipedjax.rollout import rollout_mujoco  # noqa: E402
+from bipedjax.evaluation import stats as eval_stats  # noqa: E402
+from bipedjax.evaluation.rollout import rollout_mujoco  # noqa: E402
+from bipedjax.training import program  # noqa: E402
 
 
 class _StopTraining(Exception):
@@ -268,7 +270,7 @@ def run(quick: bool = False, wall_s: Optional[float] = None, episodes: Optional[
     wall_s = wall_s if wall_s is not None else (2.0 if quick else 150.0)
     episodes = episodes or (1 if quick else 8)
     out: Dict[str, Any] = {"wall_budget_s": wall_s, "eval_episodes": episodes,
-                           "evaluator": "bipedjax.rollout.rollout_mujoco (C engine), Config() task, deterministic policy"}
+                           "evaluator": "bipedjax.evaluation.rollout.rollout_mujoco (C engine), Config() task, deterministic policy"}
     missing = sb3_available()
     runners = {OURS: lambda: bipedjax_default(wall_s, quick, prepared), "brax_sac": lambda: brax_sac(wall_s, quick),
                "sb3_ddpg": lambda: sb3("ddpg", wall_s, quick), "sb3_td3": lambda: sb3("td3", wall_s, quick)}

@@ -1,6 +1,6 @@
 """The benchmark: physics, compile, memory, training and peers, in one run, with table and plots.
 
-    python benchmarks/run.py                         # full run (<= 30 min), results in benchmarks/results/
+    python benchmarks/run.py                         # full run (<= 30 min), results in benchmarks/results/run/
     python benchmarks/run.py --quick --json /tmp/b.json --out /tmp/b   # everything small
     python benchmarks/run.py --parts physics compile # some parts only
 
@@ -14,7 +14,7 @@ Parts:
             from the training part) from scratch.
   memory    peak resident memory of a short default training run (`train.py` in a child
             process) and the replay buffer's bytes.
-  training  agent steps/s and updates/s of training (`bipedjax.program`'s chunk at the default
+  training  agent steps/s and updates/s of training (`bipedjax.training.program`'s chunk at the default
             config: the default learner, TD3 today), from benchmarks/train_sps.py.
   peers     our trainer at the default config (`bipedjax_td3`: named after the default
             learner), brax's SAC on our MJX env; Stable-Baselines3 DDPG and TD3 on
@@ -55,11 +55,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 import bipedjax  # noqa: E402
-from bipedjax import program  # noqa: E402
+from bipedjax.training import program  # noqa: E402
 
 PARTS = ("physics", "compile", "memory", "training", "peers")
 FULL_NUM_ENVS = (1, 4, 16, 64, 256, 1024, 4096)
-RESULTS_DIR = Path(__file__).resolve().parent / "results"
+RESULTS_DIR = common.results_dir("run")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -429,7 +429,7 @@ def main(argv: Optional[Sequence[str]] = None) -> Dict[str, Any]:
     p.add_argument("--repeats", type=int, default=None, help="timed rounds (default 5, quick 3)")
     p.add_argument("--json", default=None, help="write the JSON here (default: <out>/benchmark.json)")
     p.add_argument("--out", default=None, help="folder for the Markdown table and the PNG plots "
-                                               "(default benchmarks/results; with --quick none unless given)")
+                                               "(default benchmarks/results/run; with --quick none unless given)")
     args = p.parse_args(argv)
 
     quick = args.quick

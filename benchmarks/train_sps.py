@@ -8,7 +8,7 @@ For each num_envs and updates-per-step, two jitted programs of `--iterations` it
   env     env_sps.py's env line: a lax.scan of `jax.vmap(env.step)` (auto-reset on) on uniform
           random actions from standing states, the same env config as training: what the
           simulator alone delivers (run.py --quick times the physics part's compiled program).
-  train   the training chunk (`bipedjax.program.make_train`) at the default config (the default
+  train   the training chunk (`bipedjax.training.program.make_train`) at the default config (the default
           learner, TD3 today: `Config().agent.algo`): act with the actor + the action noise, step,
           insert into the 1e6 replay buffer, `updates_per_step` updates of the default minibatch
           per iteration (warm-up 0, so every timed iteration learns).
@@ -37,7 +37,7 @@ import env_sps  # noqa: E402
 
 import jax  # noqa: E402
 
-from bipedjax import program  # noqa: E402
+from bipedjax.training import program  # noqa: E402
 from bipedjax.config import Config  # noqa: E402
 
 DEFAULT_NUM_ENVS = (64, 256, 1024)
@@ -69,15 +69,21 @@ class Benchmark(NamedTuple):
     train_program: Optional[TrainProgram]
 
 
+def config(num_envs: int, updates_per_step: Optional[int], iterations: int, quick: bool = False) -> Config:
+    """The default config but for the batch, the chunk, no warm-up (every timed iteration learns)
+    and `updates_per_step` (None: the default's); `quick`: the --quick training run's buffer
+    (`common.QUICK_TRAINING`)."""
+    return common.bench_config({**(common.QUICK_TRAINING if quick else {}), "train.num_envs": num_envs,
+                                "train.chunk_iterations": iterations, "train.warmup_steps": 0,
+                                "train.updates_per_step": updates_per_step})
+
+
 def measure(num_envs: int, updates_per_step: Optional[int], iterations: int, repeats: int,
             quick: bool = False, env_program: Optional[env_sps.EnvProgram] = None) -> Row:
-    """One row and its training program. `quick`: the --quick training run's buffer
-    (`common.QUICK_TRAINING`). `env_program`: the env-only program already compiled for this
-    batch (env_sps.measure_batch's, its actions shaped (iterations, num_envs, 6)), timed
-    instead of compiling the same program again."""
-    cfg = common.bench_config({**(common.QUICK_TRAINING if quick else {}), "train.num_envs": num_envs,
-                               "train.chunk_iterations": iterations, "train.warmup_steps": 0,
-                               "train.updates_per_step": updates_per_step})
+    """One row and its training program (`config`'s). `env_program`: the env-only program already
+    compiled for this batch (env_sps.measure_batch's, its actions shaped (iterations, num_envs,
+    6)), timed instead of compiling the same program again."""
+    cfg = config(num_envs, updates_per_step, iterations, quick)
     fns = program.make_train(cfg)
     ts = fns.init(program.seed_keys(cfg))
 
@@ -101,19 +107,28 @@ def measure(num_envs: int, updates_per_step: Optional[int], iterations: int, rep
         return env_compiled(states, actions)
 
     seconds = common.time_interleaved({"env": run_env, "train": run_train}, repeats=repeats, warmup=1)
-    steps = iterations * num_envs
-    env_s, train_s = common.median(seconds["env"]), common.median(seconds["train"])
-    u = cfg.train.updates_per_step
-    row = {
-        "num_envs": num_envs, "updates_per_step": u, "iterations": iterations, "repeats": repeats,
-        "algo": cfg.agent.algo, "batch_size": cfg.agent.batch_size, "replay_capacity": cfg.train.replay_capacity,
-        "env_sps": steps / env_s, "train_sps": steps / train_s, "updates_per_s": iterations * u / train_s,
-        "ratio": env_s / train_s,
-        "env_spread": common.spread(seconds["env"]), "train_spread": common.spread(seconds["train"]),
-        "env_compile_s": env_compile_s, "train_compile_s": train_compile_s,
-        "env_seconds": seconds["env"], "train_seconds": seconds["train"],
-    }
+    row = figures(cfg, seconds["env"], seconds["train"], env_compile_s, train_compile_s)
     return Row(row, TrainProgram(cfg, fns, train_compiled, box["ts"], train_compile_s))
+
+
+def figures(cfg: Config, env_seconds: Sequence[float], train_seconds: Sequence[float], env_compile_s: float,
+            train_compile_s: float) -> Dict[str, Any]:
+    """A row from the raw seconds of the timed calls of `cfg`'s chunk (and of the env alone): each
+    call is chunk_iterations x num_envs agent steps and chunk_iterations x updates_per_step
+    updates; each figure is that over the median seconds."""
+    t = cfg.train
+    steps = t.chunk_iterations * t.num_envs
+    env_s, train_s = common.median(env_seconds), common.median(train_seconds)
+    return {
+        "num_envs": t.num_envs, "updates_per_step": t.updates_per_step, "iterations": t.chunk_iterations,
+        "repeats": len(train_seconds), "algo": cfg.agent.algo, "batch_size": cfg.agent.batch_size,
+        "replay_capacity": t.replay_capacity,
+        "env_sps": steps / env_s, "train_sps": steps / train_s,
+        "updates_per_s": t.chunk_iterations * t.updates_per_step / train_s, "ratio": env_s / train_s,
+        "env_spread": common.spread(env_seconds), "train_spread": common.spread(train_seconds),
+        "env_compile_s": env_compile_s, "train_compile_s": train_compile_s,
+        "env_seconds": list(env_seconds), "train_seconds": list(train_seconds),
+    }
 
 
 def benchmark(quick: bool = False, num_envs: Sequence[int] = (), updates_per_step: Sequence[Optional[int]] = (None,),

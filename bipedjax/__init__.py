@@ -1,14 +1,17 @@
 """bipedjax: massively parallel DDPG and TD3 for the paper's MuJoCo biped, on MJX.
 
 `bipedjax.BipedEnv` is the batched MJX env (brax `Env`), `bipedjax.config` holds the config
-dataclasses, `bipedjax.load_policy(run_dir)` loads a trained actor (imported on first use, so
-that `import bipedjax` does not pull in orbax), and `import bipedjax.gym` registers the MuJoCo
-C-engine Gymnasium env `bipedjax/Biped-v0`.
+dataclasses and presets, `bipedjax.load_policy(run_dir)` loads a trained actor (imported on
+first use, so that `import bipedjax` does not pull in orbax), and `import bipedjax.envs.gym`
+registers the MuJoCo C-engine Gymnasium env `bipedjax/Biped-v0`.
+
+The package in areas, each importing only those before it (tests/test_layout.py):
+config, envs, agents, runs, evaluation, training, experiments.
 
 Importing bipedjax imports mujoco, which picks its OpenGL backend for offscreen rendering at
 that moment (`MUJOCO_GL`): on a machine without a display, bipedjax asks for EGL unless the user
 chose a backend, and when the chosen backend cannot load, mujoco is imported with rendering
-disabled instead. `GL_IMPORT_ERROR` then says why, and the video (`bipedjax.video`) is skipped
+disabled instead. `GL_IMPORT_ERROR` then says why, and the video (`bipedjax.evaluation.video`) is skipped
 with that reason; everything else works the same.
 """
 
@@ -48,7 +51,7 @@ with _contextlib.redirect_stdout(_io.StringIO()):
     from mujoco import mjx as _mjx  # noqa: F401
 
 from bipedjax import config  # noqa: E402
-from bipedjax.env import BipedEnv, State  # noqa: E402
+from bipedjax.envs.env import BipedEnv, State  # noqa: E402
 
 __all__ = ["BipedEnv", "State", "config", "load_policy", "GL_IMPORT_ERROR"]
 
@@ -56,7 +59,7 @@ __all__ = ["BipedEnv", "State", "config", "load_policy", "GL_IMPORT_ERROR"]
 def __getattr__(name):
     # PEP 562: `bipedjax.load_policy` imports the checkpoint module (orbax) only when asked for.
     if name == "load_policy":
-        from bipedjax.checkpoint import load_policy
+        from bipedjax.runs.checkpoint import load_policy
 
         return load_policy
     raise AttributeError(f"module 'bipedjax' has no attribute {name!r}")

@@ -35,10 +35,11 @@
     made the feet chatter (contacts flickering on and off after landing); we use 100/s, a
     damping ratio of 100 / (2 sqrt(1850)) ~ 1.16, which settles in one or two control steps.
     Friction: MuJoCo has one coefficient; 0.8 lies between the example's kinetic 0.7 and
-    static 0.9. bipedjax/randomize.py perturbs these pair values per env.
+    static 0.9. bipedjax/envs/randomize.py perturbs these pair values per env.
   - Only the feet touch the floor: every geom has contype = conaffinity = 0 and the two
     foot-floor contacts are explicit pairs (4 contact points each, box against plane).
-  - Solver: Newton with few iterations (see bipedjax/config.py, EnvConfig) for speed on MJX.
+  - Solver: Newton with 3 iterations of 6 line-search steps, the fewest at which MJX still follows
+    MuJoCo C (tests/test_fidelity.py; studies/solver_sweep/), for speed on MJX.
 -->
 <mujoco model="bipedjax_biped">
   <compiler angle="degree" autolimits="true"/>

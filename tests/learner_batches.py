@@ -3,7 +3,7 @@
 import jax
 import jax.numpy as jnp
 
-from bipedjax.replay import Transition
+from bipedjax.agents.replay import Transition
 
 OBS, ACT, N = 29, 6, 32
 

@@ -1,5 +1,5 @@
 """The single-device training program as it was before the device mesh (bipedjax.program at
-commit 71e6ab0, `make_train` verbatim but for its name): the oracle of the test that a mesh of
+commit 71e6ab0, `make_train` verbatim but for its name and the learner's API of today): the oracle of the test that a mesh of
 one device computes the old program's run bit for bit (tests/test_devices.py). Not used
 anywhere else; change it only with a change meant to alter the default run's numbers."""
 
@@ -7,10 +7,10 @@ import jax
 import jax.numpy as jnp
 
 from bipedjax.config import Config
-from bipedjax.env import BipedEnv
-from bipedjax.learner import Learner
-from bipedjax.program import ChunkMetrics, TrainState, biped_learner, mirror_odd_scales, mirror_transition
-from bipedjax.replay import ReplayBuffer, ReplayState, Transition
+from bipedjax.envs.env import BipedEnv
+from bipedjax.agents.learner import Learner
+from bipedjax.training.program import ChunkMetrics, TrainState, mirror_odd_scales, mirror_transition, training_learner
+from bipedjax.agents.replay import ReplayBuffer, ReplayState, Transition
 
 
 def make_train_before(config: Config, learner: Learner = None):
@@ -20,7 +20,7 @@ def make_train_before(config: Config, learner: Learner = None):
     env = BipedEnv(config)
     num_envs = cfg_t.num_envs
     obs_size, action_size = env.observation_size, env.action_size
-    learner = learner if learner is not None else biped_learner(config)
+    learner = learner if learner is not None else training_learner(config)
     odd_scales = mirror_odd_scales(config)
     example = Transition(
         obs=jnp.zeros(obs_size, jnp.float32), action=jnp.zeros(action_size, jnp.float32),
@@ -68,7 +68,7 @@ def make_train_before(config: Config, learner: Learner = None):
         obs = env_state.obs  # (num_envs, obs_dim)
         first = env_state.info["step"] == 0  # (num_envs,) an episode starts with this obs
 
-        explored, noise_state, explore_metrics = learner.explore(ts.agent, ts.noise, obs, first, ts.iteration,
+        explored, noise_state, explore_metrics = learner.explore(ts.agent, ts.noise, obs, first,
                                                                  key_noise)  # (num_envs, action_dim)
         random_action = jax.random.uniform(key_random, explored.shape, jnp.float32, -1.0, 1.0)
         action = jnp.where(learning, explored, random_action)

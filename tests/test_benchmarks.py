@@ -1,10 +1,17 @@
-"""The benchmark harness: `benchmarks/run.py --quick --json` runs and writes the promised fields.
+"""The product benchmarks (benchmarks/): `run.py --quick` in a child process, and in process what
+needs no compile of its own (the training part's program, traced; the replay's bytes; the peers'
+C-engine evaluator; the tables and plots of each script on a synthetic result).
 
-The whole quick run (every part, about two minutes on a quiet 2-core CPU) runs in a child
-process, as a user runs it; its figures are checked against what they come from (the raw seconds
-of each timed call, the replay buffer's array shapes, the env's own clock), not against each
-other. Also: the sphere-feet model of the solver sweep, the table and plot writers on a synthetic
-result, the sharding tables, and that the README lists every script.
+The child runs run.py's physics and compile parts, as a user runs them, with the suite's XLA
+flags (conftest.py: the lowest backend optimization, which more than halves these compiles; a
+smoke run's timings are not figures). Its figures are checked against what they come from (the
+raw seconds of each timed call, the model's clock), not against each other. The training part
+compiles a program as large as the physics part's two and the memory part's train.py and the
+brax SAC peer compile programs of their own, which would take this file past a minute and a half
+on a 2-core machine: they are left to a full run, and checked here without compiling (the
+training program traced and its figures read off raw seconds; what the memory child runs against
+the training part's config). The studies (studies/) are not tested: they are reproduced by their
+commits.
 """
 
 import json
@@ -13,11 +20,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-import mujoco
 import numpy as np
 import pytest
-
-pytestmark = pytest.mark.e2e  # the benchmarks, run as command lines in child processes
 
 REPO = Path(__file__).resolve().parent.parent
 BENCH = REPO / "benchmarks"
@@ -40,79 +44,55 @@ def _median(xs) -> float:
 
 
 def _physics_steps_per_agent_step() -> int:
-    """What one env step advances the env's own clock by, in physics steps: pipeline_state.time
-    after one `env.step` from a reset, over the model's timestep."""
-    import jax
-
-    from bipedjax import BipedEnv
+    """Physics steps per agent step by the model's own clock: the control period over the
+    timestep of the model the env steps."""
     from bipedjax.config import Config
+    from bipedjax.envs.task import Task
 
-    env = BipedEnv(Config(), auto_reset=False)
-    state = jax.jit(env.reset)(jax.random.PRNGKey(0))
-    after = jax.jit(env.step)(state, np.zeros(env.action_size, np.float32))
-    dt = float(after.pipeline_state.time) - float(state.pipeline_state.time)
-    steps = dt / float(env.task.mj_model.opt.timestep)
-    assert steps == pytest.approx(round(steps), abs=1e-3), steps
+    config = Config()
+    steps = config.env.control_dt / float(Task(config).mj_model.opt.timestep)
+    assert steps == pytest.approx(round(steps), abs=1e-6), steps
     return int(round(steps))
 
 
-def _replay_array_bytes() -> tuple:
-    """(bytes, capacity) of the default training program's replay buffer, from the shapes of
-    the arrays its `init()` would allocate (`jax.eval_shape`: nothing is allocated)."""
-    import jax
-
-    from bipedjax import program
-    from bipedjax.config import Config
-
-    cfg = Config()
-    buffer = program.make_train(cfg).buffer
-    data = jax.eval_shape(buffer.init).data  # the transitions' arrays, without the two counters
-    leaves = jax.tree.leaves(data)
-    capacities = {x.shape[0] for x in leaves}
-    assert len(capacities) == 1, capacities
-    return sum(int(np.prod(x.shape)) * x.dtype.itemsize for x in leaves) * cfg.train.num_seeds, capacities.pop()
-
-
-def test_run_quick_writes_every_part_to_json_table_and_plots(tmp_path):
-    """`run.py --quick` as a user runs it: every part, small, in a child process. Its peers part
-    is also the check that brax's own SAC trainer trains on `BipedEnv` (brax's Env interface)
-    and that its policy runs in the C-engine evaluator."""
+@pytest.mark.e2e
+def test_run_quick_measures_physics_and_compile(tmp_path):
+    """`run.py --quick --parts physics compile` in a child process: every line of the physics
+    part, its figures from their raw seconds, the compile figures, the table and the plot."""
     import common
-    import peers
 
     from bipedjax.config import Config
 
     out_json = tmp_path / "bench.json"
     env = {**os.environ, "JAX_PLATFORMS": "cpu"}
-    p = subprocess.run([sys.executable, str(BENCH / "run.py"), "--quick", "--json", str(out_json), "--out", str(tmp_path)],
-                       capture_output=True, text=True, timeout=900, cwd=tmp_path, env=env)
+    p = subprocess.run([sys.executable, str(BENCH / "run.py"), "--quick", "--parts", "physics", "compile",
+                        "--json", str(out_json), "--out", str(tmp_path)],
+                       capture_output=True, text=True, timeout=600, cwd=tmp_path, env=env)
     assert p.returncode == 0, p.stderr[-3000:]
     result = json.loads(out_json.read_text())
 
-    for key in ("machine", "versions", "settings", "physics", "compile", "memory", "training", "peers", "errors",
-                "part_seconds", "total_seconds"):
-        assert key in result, key
     assert result["errors"] == {}, result["errors"]
-    assert result["quick"] is True and set(result["part_seconds"]) == set(result["parts"])
+    assert result["quick"] is True and set(result["part_seconds"]) == set(result["parts"]) == {"physics", "compile"}
+    assert not {"memory", "training", "peers"} & set(result)
     assert result["machine"]["cores"] >= 1 and result["machine"]["cpu"]
     for pkg in ("jax", "mujoco", "mujoco-mjx"):
         assert result["versions"][pkg]
     s = result["settings"]
-    assert s["substeps"] == 5 and s["solver_iterations"] >= 1 and s["steps_per_call"] == common.QUICK_STEPS_PER_CALL
+    assert s["solver_iterations"] >= 1 and s["steps_per_call"] == common.QUICK_STEPS_PER_CALL
+    assert s["randomize_stds"] == Config().randomize.stds
 
     # physics: every line; each figure is the steps of a timed call over the median of its raw
-    # seconds (rounded to the microsecond in the JSON), physics steps are agent steps times what
+    # seconds (rounded to the microsecond in the JSON); physics steps are agent steps times what
     # one env step advances the env's clock by
     (row,) = result["physics"]
     assert row["num_envs"] == common.QUICK_NUM_ENVS[0] == s["num_envs"][0]
     for field in PHYSICS_ROW_FIELDS:
-        assert field in row, field
-        assert _positive(row[field]), (field, row[field])
+        assert _positive(row[field]), (field, row.get(field))
     for line in ("bare_mjx", "env", "mujoco_c", "mujoco_c_1thread"):
         assert len(row[f"{line}_seconds"]) == s["repeats"] >= 3, line
     agent_steps = s["num_envs"][0] * s["steps_per_call"]
     physics_per_agent = _physics_steps_per_agent_step()
-    assert s["substeps"] == physics_per_agent == 5
+    assert s["substeps"] == physics_per_agent == Config().env.substeps
     assert row["env_agent_sps"] == pytest.approx(agent_steps / _median(row["env_seconds"]), rel=1e-3)
     for line in ("bare_mjx", "env", "mujoco_c"):
         assert row[f"{line}_physics_sps"] == pytest.approx(
@@ -121,169 +101,192 @@ def test_run_quick_writes_every_part_to_json_table_and_plots(tmp_path):
     assert row["env_over_mujoco_c"] == pytest.approx(
         _median(row["mujoco_c_seconds"]) / _median(row["env_seconds"]), rel=1e-3)
 
-    # compile, memory, training
+    # compile: --quick takes the physics part's compile instead of compiling again
     c = result["compile"]
-    assert _positive(c["env_step_s"]) and _positive(c["training_chunk_s"])
-    m = result["memory"]
-    assert _positive(m["peak_rss_bytes"]) and m["replay_capacity"] == Config().train.replay_capacity
-    replay_bytes, replay_capacity = _replay_array_bytes()
-    assert m["replay_bytes"] == replay_bytes and m["replay_capacity"] == replay_capacity
-    (t,) = result["training"]["rows"]
-    for field in ("env_sps", "train_sps", "updates_per_s", "ratio", "train_compile_s"):
-        assert _positive(t[field]), (field, t[field])
-    # each figure from the raw seconds of the timed calls: a chunk of steps_per_call iterations
-    # of num_envs agent steps, updates_per_step (the default's) updates per iteration
-    assert t["updates_per_step"] == result["training"]["default_updates_per_step"] == Config().train.updates_per_step
-    assert t["iterations"] == s["steps_per_call"] and t["num_envs"] == s["num_envs"][0]
-    assert len(t["env_seconds"]) == len(t["train_seconds"]) == s["repeats"]
-    train_s, env_s = _median(t["train_seconds"]), _median(t["env_seconds"])
-    assert t["train_sps"] == pytest.approx(agent_steps / train_s)
-    assert t["env_sps"] == pytest.approx(agent_steps / env_s)
-    assert t["updates_per_s"] == pytest.approx(s["steps_per_call"] * Config().train.updates_per_step / train_s)
-    assert t["ratio"] == pytest.approx(env_s / train_s)
-    assert t["algo"] == result["training"]["default_algo"] == Config().agent.algo
-    assert t["env_compile_s"] == row["env_compile_s"]  # the physics part's env program, not compiled again
-
-    # peers: ours (named after the learner it ran: the default) and brax SAC trained and were
-    # evaluated; SB3 ran or says why not
-    out = result["peers"]
-    for name in peers.PEERS:
-        assert name in out, name
-    assert out[peers.OURS]["settings"]["algo"] == Config().agent.algo  # the learner it trained
-    assert peers.OURS == "bipedjax_" + out[peers.OURS]["settings"]["algo"]
-    for name in (peers.OURS, "brax_sac"):
-        r = out[name]
-        assert "eval" in r, (name, r)
-        assert r["agent_steps"] > 0 and _positive(r["agent_sps"]) and r["wall_s"] >= out["wall_budget_s"]
-        e = r["eval"]
-        assert e["episodes"] == out["eval_episodes"] and 0 <= e["falls"] <= e["episodes"]
-        assert np.isfinite(e["forward_speed_mps"]) and np.isfinite(e["episode_reward"])
-    for name in ("sb3_ddpg", "sb3_td3"):
-        r = out[name]
-        assert "eval" in r or "not installed" in r.get("skipped", ""), (name, r)
+    assert c["env_step_s"] == row["env_compile_s"] and c["num_envs"] == row["num_envs"]
+    assert c["training_chunk"].startswith("skipped")
 
     table = (tmp_path / "benchmark.md").read_text()
-    for heading in ("Physics steps/s", "Compile", "Memory", "Training", "Peers"):
-        assert f"## {heading}" in table, heading
-    assert "| brax_sac |" in table and f"| {peers.OURS} |" in table and "| num_envs |" in p.stdout  # printed too
-    assert f"## Training ({Config().agent.algo.upper()}, default config)" in table
-    for png in ("physics_scaling.png", "training_scaling.png"):
-        assert (tmp_path / png).stat().st_size > 10_000, png
+    assert "## Physics steps/s" in table and "## Compile" in table and "training chunk: skipped" in table
+    assert f"| {row['num_envs']} |" in table and "| num_envs |" in p.stdout  # printed too
+    assert result["plots"] == [str(tmp_path / "physics_scaling.png")]
+    assert (tmp_path / "physics_scaling.png").stat().st_size > 10_000
 
 
-def test_sphere_feet_model_puts_four_spheres_on_each_sole():
-    from bipedjax.robot import corner_sphere_feet_xml
+def test_training_part_traces_the_default_program_and_reads_its_figures_off_raw_seconds():
+    """The training part's program is the default's but for the batch, the chunk and the warm-up
+    (traced, `jax.eval_shape`: compiled by a full run); each figure is a timed call's agent steps
+    or updates over the median of the raw seconds."""
+    import common
+    import jax
+    import train_sps
 
-    xml = (REPO / "models" / "biped.xml").read_text()
-    box = mujoco.MjModel.from_xml_string(xml)
-    spheres = mujoco.MjModel.from_xml_string(corner_sphere_feet_xml(xml, radius=0.003))
-    assert box.npair == 2 and spheres.npair == 8
-    np.testing.assert_allclose(spheres.body_mass, box.body_mass)  # the spheres weigh nothing
-    np.testing.assert_array_equal(spheres.pair_solref, np.repeat(box.pair_solref, 4, axis=0))
-    np.testing.assert_array_equal(spheres.pair_friction, np.repeat(box.pair_friction, 4, axis=0))
+    from bipedjax.config import Config
+    from bipedjax.training import program
 
-    # standing on the floor: every sphere's bottom at the box sole's height
-    d_box, d_sph = mujoco.MjData(box), mujoco.MjData(spheres)
-    for m, d in ((box, d_box), (spheres, d_sph)):
-        mujoco.mj_forward(m, d)
-    foot = mujoco.mj_name2id(box, mujoco.mjtObj.mjOBJ_GEOM, "right_foot")
-    sole = d_box.geom_xpos[foot, 2] - box.geom_size[foot, 2]  # the foot box is level at qpos0
-    for i in range(4):
-        g = mujoco.mj_name2id(spheres, mujoco.mjtObj.mjOBJ_GEOM, f"right_sole{i}")
-        assert d_sph.geom_xpos[g, 2] - spheres.geom_size[g, 0] == pytest.approx(sole, abs=1e-9)
+    defaults = Config()
+    cfg = train_sps.config(common.QUICK_NUM_ENVS[0], None, common.QUICK_STEPS_PER_CALL, quick=True)
+    assert cfg.agent == defaults.agent and cfg.env == defaults.env and cfg.reward == defaults.reward
+    assert cfg.train.updates_per_step == defaults.train.updates_per_step and cfg.train.warmup_steps == 0
+    fns = program.make_train(cfg)
+    state = jax.eval_shape(fns.init, program.seed_keys(cfg))
+    after, metrics = jax.eval_shape(fns.chunk, state)
+    assert jax.tree.structure(after) == jax.tree.structure(state)
+    assert metrics.learning.shape == (cfg.train.chunk_iterations,)
+
+    env_s, train_s = [0.2, 0.1, 0.3], [1.0, 2.0, 0.5]
+    row = train_sps.figures(cfg, env_s, train_s, env_compile_s=3.0, train_compile_s=4.0)
+    steps = cfg.train.chunk_iterations * cfg.train.num_envs
+    assert row["env_sps"] == pytest.approx(steps / 0.2) and row["train_sps"] == pytest.approx(steps / 1.0)
+    assert row["updates_per_s"] == pytest.approx(cfg.train.chunk_iterations * cfg.train.updates_per_step / 1.0)
+    assert row["ratio"] == pytest.approx(0.2) and row["algo"] == defaults.agent.algo
+    assert row["train_seconds"] == train_s and row["repeats"] == 3 and row["train_compile_s"] == 4.0
 
 
-def test_markdown_and_plots_from_a_result(tmp_path):
+def test_replay_figures_are_the_default_training_programs_buffer():
+    """The memory part's replay bytes: the arrays the default training program's replay buffer
+    allocates (`jax.eval_shape` of its init: nothing is allocated), times the seeds."""
+    import jax
+
+    import run
+    from bipedjax.config import Config
+    from bipedjax.training import program
+
+    cfg = Config()
+    data = jax.eval_shape(program.make_train(cfg).buffer.init).data  # the transitions, without the counters
+    leaves = jax.tree.leaves(data)
+    assert {x.shape[0] for x in leaves} == {cfg.train.replay_capacity}
+    figures = run.replay_figures()
+    assert figures["replay_capacity"] == cfg.train.replay_capacity
+    assert figures["replay_bytes"] == sum(int(np.prod(x.shape)) * x.dtype.itemsize for x in leaves) * cfg.train.num_seeds
+    assert figures["replay_bytes_per_transition"] * figures["replay_capacity"] == figures["replay_bytes"]
+
+
+def test_quick_memory_child_trains_the_training_parts_program():
+    """run.py --quick's memory child: train.py's command line (`short_training_args`) gives the
+    training part's config (`common.QUICK_TRAINING`) but for the host's fields, two chunks of it."""
+    import common
+    import run
+    import train
+
+    from bipedjax.config import HOST_FIELDS
+    from bipedjax.config.io import to_dict
+
+    def program_fields(config):
+        data = to_dict(config)
+        for name in HOST_FIELDS:
+            data["train"].pop(name)
+        return data
+
+    child = train.parse_config(run.short_training_args(quick=True))
+    quick = common.bench_config(common.QUICK_TRAINING)
+    assert program_fields(child) == program_fields(quick)
+    assert child.train.total_steps == 2 * quick.train.num_envs * quick.train.chunk_iterations
+
+
+def test_peers_evaluate_in_the_c_engine_and_skip_sb3_with_a_message():
+    import peers
+
+    e = peers.evaluate_policy(lambda obs: np.zeros(6, np.float32), episodes=1)
+    assert e["episodes"] == 1 and 0 <= e["falls"] <= 1 and e["episode_seconds"] > 0
+    assert np.isfinite(e["forward_speed_mps"]) and np.isfinite(e["episode_reward"])
+    assert peers.OURS == "bipedjax_td3" and peers.OURS in peers.PEERS
+    if peers.sb3_available() is None:
+        return  # stable-baselines3 is installed here: its peers train (run.py's full run)
+    out = peers.run(quick=True, which=("sb3_ddpg", "sb3_td3"))
+    assert "not installed" in out["sb3_ddpg"]["skipped"] and "peers" in out["sb3_td3"]["skipped"]
+    assert "| sb3_ddpg |" in out["markdown"]
+
+
+def _physics_row(n: int, bare: float) -> dict:
+    env = 0.95 * bare
+    return {"num_envs": n, "bare_mjx_physics_sps": bare, "env_physics_sps": env, "env_agent_sps": env / 5,
+            "mujoco_c_1thread_physics_sps": 6e4, "mujoco_c_physics_sps": 1.2e5, "mujoco_c_threads": 2,
+            "env_over_bare_time": 1 / 0.95, "env_over_bare_time_paired": 1.05, "env_over_bare_time_min": 1.04,
+            "bare_mjx_over_mujoco_c": bare / 1.2e5, "env_over_mujoco_c": env / 1.2e5,
+            "env_over_mujoco_c_1thread": env / 6e4, "bare_mjx_over_mujoco_c_1thread": bare / 6e4}
+
+
+def test_run_and_env_sps_tables_and_plots_from_a_result(tmp_path):
+    import env_sps
     import run
 
-    rows = []
-    for n, bare in ((1, 2e3), (16, 2e4), (256, 4e4)):
-        env_sps = 0.95 * bare
-        rows.append({"num_envs": n, "bare_mjx_physics_sps": bare, "env_physics_sps": env_sps,
-                     "env_agent_sps": env_sps / 5, "mujoco_c_1thread_physics_sps": 6e4, "mujoco_c_physics_sps": 1.2e5,
-                     "mujoco_c_threads": 2, "env_over_bare_time": 1 / 0.95, "bare_mjx_over_mujoco_c": bare / 1.2e5,
-                     "env_over_mujoco_c": env_sps / 1.2e5, "env_over_mujoco_c_1thread": env_sps / 6e4,
-                     "bare_mjx_over_mujoco_c_1thread": bare / 6e4})
+    rows = [_physics_row(n, bare) for n, bare in ((1, 2e3), (16, 2e4), (256, 4e4))]
+    training = {"default_algo": "td3", "rows": [
+        {"num_envs": n, "updates_per_step": 4, "iterations": 20, "env_sps": 5e3, "train_sps": 1e3 * (i + 1),
+         "updates_per_s": 60.0, "ratio": 0.2 * (i + 1), "train_compile_s": 40.0} for i, n in enumerate((64, 256))]}
     result = {"machine": {"cpu": "test cpu", "usable_cores": 2, "memory_gib": 1.0, "system": "test",
                           "load_average_at_start": [0, 0, 0]},
               "versions": {"jax": "x", "mujoco": "y"}, "physics": rows,
-              "compile": {"num_envs": 16, "repeats": 1, "env_step_s": 12.0, "training_chunk": "skipped: test"},
-              "memory": {"peak_rss": "skipped: test", "replay": "skipped: test"},
-              "training": {"skipped": "not there"}, "errors": {}}
+              "compile": {"num_envs": 16, "repeats": 1, "env_step_s": 12.0, **run.training_compile({"training": training})},
+              "memory": {"peak_rss": "skipped: test", "replay_bytes": 2**20, "replay_bytes_per_transition": 264},
+              "training": training, "errors": {"peers": "RuntimeError: test"}}
     text = run.markdown(result)
-    assert text.count("\n| ") >= 4 and "skipped: test" in text
+    assert "## Training (TD3, default config)" in text and "| 256 | 4 |" in text
+    assert "training chunk (20 iterations; num_envs 64, 256): 40.0 s (median; each 40, 40 s)" in text
+    assert "peak RSS: skipped: test" in text and "- peers: RuntimeError: test" in text
     paths = run.plot(result, tmp_path)
-    assert [Path(p).name for p in paths] == ["physics_scaling.png"]
-    assert Path(paths[0]).stat().st_size > 10_000
+    assert [Path(p).name for p in paths] == ["physics_scaling.png", "training_scaling.png"]
+    assert all(Path(p).stat().st_size > 10_000 for p in paths)
+
+    profile = [{"variant": v, "physics_sps": 1e4, "time_over_bare": 1.0, "time_over_bare_paired": 1.0,
+                "flops": 7e7, "compile_s": 15.0} for v in ("bare_mjx", "env")]
+    stages = {"num_envs": 256, "seconds_per_physics_step": 0.029,
+              "stages": [{"stage": "solver (Newton)", "seconds_per_step": 0.019, "share": 0.67}]}
+    text = env_sps.markdown({"rows": rows, "profile": profile, "stages": stages})
+    assert text.count("target <= 1.10x holds") == len(rows) and "| bare_mjx |" in text
+    assert "mjx.step stages at num_envs 256 (one physics step 29.00 ms" in text
 
 
-def test_peers_skip_sb3_with_a_message_when_it_is_not_installed():
-    import peers
-
-    missing = peers.sb3_available()
-    if missing is None:
-        pytest.skip("stable-baselines3 is installed here")
-    out = peers.run(quick=True, which=("sb3_ddpg", "sb3_td3"))
-    assert "not installed" in out["sb3_ddpg"]["skipped"] and "peers" in out["sb3_td3"]["skipped"]
-    assert "sb3_ddpg" in out["markdown"]
-
-
-def test_sharding_tables_from_the_committed_result():
-    """The merged sharding script's tables, from its committed JSON (both former scripts' runs)."""
-    import sharding
-
-    result = json.loads((BENCH / "results" / "sharding.json").read_text())
-    text = sharding.markdown(result)
-    assert "## Physics" in text and "## Probe" in text
-    assert text.count("estimated training iteration") == len(result["probe"]["results"]) == 2
-    # the committed Markdown holds the same tables
-    committed = (BENCH / "results" / "sharding.md").read_text()
-    for line in text.splitlines():
-        if line.startswith("| ") and line[2:3].isdigit():
-            assert line in committed, line
-
-
-def test_modes_tables_and_targets_from_the_committed_result():
-    """modes.py's tables and target lines, from its committed JSON: the same as its committed
-    Markdown, and the summary's ratios the rows' own."""
+def test_modes_summary_and_tables_from_a_result():
+    """modes.py's targets are ratios of its own rows, and its tables hold every row."""
     import modes
 
-    result = json.loads((BENCH / "results" / "modes.json").read_text())
-    summary = json.loads(json.dumps(modes.summary(result)))  # JSON's string keys
-    assert summary == result["summary"]
-    two = next(w for w in result["workers"] if w["devices"] == 2 and not w["one_thread_per_program"])
-    rows = {(r["mode"], r["num_envs"]): r for r in two["training"]}
-    assert summary["seeds_on_mesh_over_vmap2"]["64"] == pytest.approx(
-        rows["seeds", 64]["seed_steps_per_s"] / rows["vmap2", 64]["seed_steps_per_s"])
+    def training_row(mode: str, n: int, sps: float) -> dict:
+        devices, _, seeds = modes.MODES[mode]
+        return {"mode": mode, "num_envs": n, "devices": devices, "num_seeds": seeds, "seed_steps_per_s": sps,
+                "agent_sps_per_seed": sps / seeds, "physics_sps": 5 * sps, "updates_per_s": sps / 16,
+                "cores_busy": 1.5, "compile_s": 30.0}
+
+    physics = {"devices": 2, "settings": {"steps_per_call": 8, "repeats": 5}, "rows": [
+        {"num_envs": 64, "bare_1dev_physics_sps": 2e4, "bare_sharded_physics_sps": 3e4, "bare_sharded_speedup": 1.5,
+         "env_1dev_physics_sps": 2e4, "env_sharded_physics_sps": 2.8e4, "env_sharded_speedup": 1.4,
+         "mujoco_c_physics_sps": 1e5, "env_sharded_over_mujoco_c": 0.28, "bare_1dev_cores_busy": 1.3,
+         "bare_sharded_cores_busy": 1.9, "mujoco_c_cores_busy": 2.0}]}
+    machine = {"load_average_at_start": [1, 1, 1]}
+    result = {"settings": {"num_envs": [64], "iterations": 20, "repeats": 5, "default_num_envs": 64}, "workers": [
+        {"devices": 1, "one_thread_per_program": False, "machine": machine,
+         "training": [training_row("single", 64, 1000.0), training_row("vmap2", 64, 1500.0)]},
+        {"devices": 2, "one_thread_per_program": False, "machine": machine, "physics": physics,
+         "training": [training_row(m, 64, sps) for m, sps in
+                      (("single", 900.0), ("vmap2", 1400.0), ("data", 1200.0), ("seeds", 2100.0), ("pipeline", 1300.0))]},
+        {"devices": 2, "one_thread_per_program": True, "machine": machine,
+         "training": [training_row("single", 64, 800.0), training_row("pipeline", 64, 1100.0)]}]}
+    result["summary"] = summary = modes.summary(result)
+    assert summary["physics_speedup_2_devices"] == {64: 1.5}
+    assert summary["seeds_on_mesh_over_vmap2"][64] == pytest.approx(2100 / 1400)
+    assert summary["data_over_single"][64] == pytest.approx(1200 / 900)
+    assert summary["pipeline_over_single"][64] == pytest.approx(1300 / 900)
+    assert summary["fastest_one_seed"][64] == {"mode": "pipeline", "devices": 2, "over_today": pytest.approx(1.3)}
     text = modes.markdown(result)
-    committed = (BENCH / "results" / "modes.md").read_text()
-    assert text.strip() == committed.strip()
+    assert text.count("| 64 | ") == 2 + 5 + 2 + 1  # every training row, and the physics row
+    assert "## Physics: one XLA host device against the env batch sharded over 2" in text
+    assert "fastest one-seed layout over today's single-device process: 64 envs pipeline 1.30x" in text
 
 
-def test_readme_lists_every_script():
+def test_gpu_refuses_a_cpu_only_jax(capsys):
+    import gpu
+
+    with pytest.raises(SystemExit) as exit_info:
+        gpu.main(["--quick"])
+    assert exit_info.value.code == 2 and "no accelerator" in capsys.readouterr().err
+
+
+def test_readme_lists_every_script_and_each_results_folder_is_a_scripts():
     readme = (BENCH / "README.md").read_text()
-    scripts = sorted(p.name for p in BENCH.glob("*.py") if p.name != "common.py")
-    assert scripts and "sharding.py" in scripts and "shard_sps.py" not in scripts
+    scripts = sorted(p.stem for p in BENCH.glob("*.py") if p.name != "common.py")
+    assert {"run", "env_sps", "train_sps", "peers", "modes", "gpu"} <= set(scripts)
     for name in scripts:
-        assert f"| `{name}` |" in readme, name
-
-
-def test_tilted_soles_corner_spheres_agree_across_engines_and_box_feet_agree_in_a_shallow_stance():
-    """contact_tilt.py's measurement on two tilts: the corner spheres' contacts and twist response
-    are the C engine's on MJX at every depth; the box feet's at 0.3 mm (every corner within MJX's
-    1 mm skin), and at 3 mm MJX keeps fewer corners at a 0.03 rad pitch (plane_convex's skin)."""
-    import contact_tilt
-
-    qpos, models = contact_tilt.standing_models()
-    rows = {}
-    for feet, model in models.items():
-        standing = contact_tilt._standing(model, qpos)
-        for depth in (0.0003, 0.003):
-            for r in contact_tilt.measure(model, standing, depth, tilts=(0.0, 0.03)):
-                rows[feet, depth, r["axis"], r["angle"]] = r
-    for (feet, depth, axis, angle), r in rows.items():
-        if feet == "4 corner spheres" or depth == 0.0003:
-            assert r["contacts_c"] == r["contacts_mjx"] > 0, (feet, depth, axis, angle)
-            assert r["yaw_acc_mjx"] == pytest.approx(r["yaw_acc_c"], rel=1e-2), (feet, depth, axis, angle)
-    deep = rows["box", 0.003, "pitch", 0.03]
-    assert deep["contacts_mjx"] < deep["contacts_c"]
+        assert f"| `{name}.py` |" in readme, name
+    for folder in (BENCH / "results").iterdir():
+        assert folder.is_dir() and folder.name in scripts, folder.name

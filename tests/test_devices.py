@@ -1,29 +1,23 @@
-"""The device mesh (bipedjax.devices, bipedjax.program's layouts): a mesh of one device is the
+"""The device mesh (bipedjax.training.devices, the program's layouts): a mesh of one device is the
 single-device program bit for bit; data-parallel on 2 devices keeps its replicated parameters
 identical and matches 1 device where the random streams allow it; seeds on the mesh give each
 seed its result alone; a resume onto another device count; the one-line refusals.
 
-This process has 2 XLA host devices (tests/conftest.py); the 4-device run is a child process.
+This process has 2 XLA host devices (tests/conftest.py).
 """
 
-import json
 import os
-import subprocess
-import sys
-from pathlib import Path
 
 import jax
 import numpy as np
 import pytest
 
-from bipedjax import checkpoint, devices, program, trainer
+from bipedjax.runs import checkpoint
+from bipedjax.training import devices, program, resume, trainer
 from bipedjax.config import ConfigError
-from bipedjax.config_io import replace_paths
-from bipedjax.replay import relay_shards
+from bipedjax.config.io import replace_paths
+from bipedjax.agents.replay import relay_shards
 from trainer_tiny import CHUNK, CHUNK_STEPS, NUM_ENVS, tiny_config
-
-ROOT = Path(__file__).resolve().parent.parent
-
 
 def _on(config, count, parallel="auto"):
     return replace_paths(config, {"train.devices": count, "train.parallel": parallel})
@@ -33,11 +27,6 @@ def _leaves_equal(a, b):
     la, lb = jax.tree.leaves(a), jax.tree.leaves(b)
     assert len(la) == len(lb)
     return all(np.array_equal(np.asarray(x), np.asarray(y)) for x, y in zip(la, lb))
-
-
-def _needs_two_devices():
-    if jax.device_count() < 2:
-        pytest.skip("needs 2 devices (tests/conftest.py gives this process 2 XLA host devices)")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -59,7 +48,6 @@ def test_counts_that_do_not_divide_are_refused_in_one_line(fields, words, tmp_pa
 
 
 def test_auto_layouts_and_more_devices_than_there_are(tmp_path):
-    _needs_two_devices()
     config = tiny_config(tmp_path)  # 2 seeds
     assert devices.layout(config).mode == "data" and devices.layout(config).size == 1
     assert devices.layout(_on(config, 2)).mode == "seeds"  # 2 seeds fill 2 devices
@@ -87,7 +75,7 @@ def test_set_host_devices_edits_xla_flags_before_jax_starts(monkeypatch):
 def test_relay_shards_moves_each_envs_transitions_between_rings():
     """A ring per device along the envs, re-laid onto another count and back: every env's
     transitions stay in their slots (4 envs, 3 slots of capacity 12, 2 slots filled)."""
-    from bipedjax.replay import ReplayState
+    from bipedjax.agents.replay import ReplayState
 
     num_envs, slots = 4, 3
     # the single-device ring: row = slot * num_envs + env, tagged 100 slot + env
@@ -147,8 +135,7 @@ def test_data_parallel_on_two_devices(one_device, tmp_path):
     re-laid: the same episodes exactly, the floats to rtol and atol 1e-5 (MJX on a batch of n / 2 envs
     rounds the last bit differently from a batch of n); afterwards each device explores and
     samples with its own streams, so the runs part ways (the updates themselves match 1 device
-    on the same global minibatch: tests/test_learners.py)."""
-    _needs_two_devices()
+    on the same global minibatch: tests/test_learner.py)."""
     config, _, (state1, metrics1) = one_device
     config2 = _on(config, 2, "data")
     fns = trainer.get_train(config2)  # the program the resume test below runs too
@@ -182,7 +169,6 @@ def test_resume_onto_another_device_count(tmp_path):
     """Save on 2 devices, resume on 1, and the reverse: the state is restored onto the new
     shardings and the replay rings re-laid (the tiny capacity is a whole number of
     iterations); the resumed run carries on."""
-    _needs_two_devices()
     two = tmp_path / "two"
     saved = trainer.run(_on(tiny_config(two, chunks=1, save_replay=True), 2, "data"), verbose=False)
     # resumed on 1 device without training further: the restored state is the saved one, re-laid
@@ -208,7 +194,6 @@ def test_resume_onto_another_device_count(tmp_path):
 def test_seeds_on_the_mesh_give_each_seed_its_result_alone(tmp_path):
     """2 seeds on 2 devices, one each: every leaf of each seed's state and metrics bit for bit
     that seed trained alone (no collective: each device runs the one-seed program)."""
-    _needs_two_devices()
     config = _on(tiny_config(tmp_path), 2)
     fns = program.make_train(config)
     assert fns.layout.mode == "seeds"
@@ -224,43 +209,13 @@ def test_seeds_on_the_mesh_give_each_seed_its_result_alone(tmp_path):
 
 
 def test_the_replay_rule_at_resume():
-    rule = trainer.replay_rule  # (saved?, saved rings, this run's rings, capacity, num_envs)
+    rule = resume.replay_rule  # (saved?, saved rings, this run's rings, capacity, num_envs)
     assert rule(True, 2, 2, 64, 2) == ("keep", "")
     action, note = rule(True, 2, 1, 64, 2)
     assert action == "relay" and "re-laid from the saving run's 2 device shard(s) onto 1" in note
     action, note = rule(True, 2, 1, 66, 4)
     assert action == "refill" and "replay_capacity 66 is not a multiple of num_envs 4" in note and "\n" not in note
     assert rule(False, 2, 1, 64, 2)[0] == "refill"
-
-
-@pytest.mark.e2e
-def test_four_devices_in_a_child_process(tmp_path):
-    """Under --xla_force_host_platform_device_count=4: a tiny data-parallel run and a tiny run of
-    4 seeds on the mesh train; the data-parallel parameters are identical on all 4 devices."""
-    code = f"""
-import sys, json
-sys.path.insert(0, {str(ROOT / 'tests')!r})
-import jax, numpy as np
-from bipedjax import trainer
-from bipedjax.config_io import replace_paths
-from trainer_tiny import tiny_config
-out = {{}}
-data = trainer.run(replace_paths(tiny_config({str(tmp_path / 'data')!r}, num_envs=4),
-                                 {{"train.devices": 4, "train.parallel": "data"}}), verbose=False)
-out["data"] = [data.fns.layout.size, data.fns.layout.mode, int(data.state.agent.updates[0]),
-               all(np.array_equal(np.asarray(s.data), np.asarray(leaf.addressable_shards[0].data))
-                   for leaf in jax.tree.leaves(data.state.agent) for s in leaf.addressable_shards)]
-seeds = trainer.run(replace_paths(tiny_config({str(tmp_path / 'seeds')!r}, num_seeds=4),
-                                  {{"train.devices": 4}}), verbose=False)
-out["seeds"] = [seeds.fns.layout.size, seeds.fns.layout.mode, np.asarray(seeds.state.agent.updates).tolist()]
-print(json.dumps(out))
-"""
-    env = {**os.environ, "XLA_FLAGS": "--xla_backend_optimization_level=0 --xla_force_host_platform_device_count=4"}
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=ROOT, timeout=900)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    out = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert out["data"][:2] == [4, "data"] and out["data"][2] > 0 and out["data"][3] is True
-    assert out["seeds"][:2] == [4, "seeds"] and len(out["seeds"][2]) == 4 and min(out["seeds"][2]) > 0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -275,7 +230,6 @@ def test_the_pipeline_without_updates_is_the_fused_run(tmp_path):
     """With no updates the actor's stale parameters are the learner's: the pipeline's two programs
     then compute the fused program's run (envs, noise, replay, keys, metrics), which checks that
     the transitions, their order, the warm-up and the random streams cross over intact."""
-    _needs_two_devices()
     config = replace_paths(tiny_config(tmp_path), {"train.updates_per_step": 0})
     fused = program.make_train(config)
     state, metrics = _two_chunks(fused, config)
@@ -296,7 +250,6 @@ def test_the_pipeline_learns_one_chunk_behind_and_resumes_fused(tmp_path):
     """3 chunks of 5 iterations, a warm-up of 4: the learner has run the updates of the first two
     chunks only (6 learning iterations x 4 updates), the checkpoint holds every transition, and a
     fused 1-device run resumes it."""
-    _needs_two_devices()
     run_dir = tmp_path / "piped"
     config = _pipelined(tiny_config(run_dir, chunks=3, save_replay=True))
     result = trainer.run(config, verbose=False)

@@ -1,6 +1,6 @@
 """train.py --distributed: two local processes joined through jax.distributed.initialize on
 127.0.0.1 train a tiny data-parallel run to completion (the gradients averaged across the
-processes through gloo) and write its checkpoints, which one process then resumes; the
+processes through gloo) and write one checkpoint, which one process then reads whole; the
 distributed flags' one-line refusals."""
 
 import os
@@ -9,10 +9,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+import jax
+import numpy as np
 import pytest
 
 import train
-from bipedjax import checkpoint
+from bipedjax import load_policy
+from bipedjax.agents.replay import ReplayState, relay_shards
+from bipedjax.runs import checkpoint
 
 ROOT = Path(__file__).resolve().parent.parent
 TINY = ["--num-envs", "2", "--chunk-iterations", "5", "--warmup-steps", "8", "--replay-capacity", "64",
@@ -49,45 +53,50 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _train_on_two_processes(common, env, attempts=3):
+    """Both processes' (returncode, stderr), on a free port: the port is probed free, then bound by
+    process 0's coordinator, and another process may take it in between; such a start is retried
+    on another port, any other failure is returned as it is."""
+    for _ in range(attempts):
+        port = _free_port()
+        procs = [subprocess.Popen(common + ["--coordinator", f"127.0.0.1:{port}", "--process-id", str(i)], cwd=ROOT,
+                                  env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                 for i in range(2)]
+        try:
+            outs = [p.communicate(timeout=600)[1] for p in procs]
+        finally:
+            for p in procs:
+                p.kill()
+        taken = ("address already in use", "failed to add port", "unable to bind")  # gRPC's words for a bound port
+        if not any(words in err.lower() for err in outs for words in taken):
+            return [(p.returncode, err) for p, err in zip(procs, outs)]
+    raise AssertionError(f"no free port for the coordinator in {attempts} attempts")
+
+
 @pytest.mark.e2e
-def test_two_processes_train_and_one_resumes(tmp_path):
+def test_two_processes_train_and_their_checkpoint_reads_back_in_one(tmp_path):
     ckpt = tmp_path / "ckpt"
-    port = _free_port()
     env = {**os.environ, "JAX_PLATFORMS": "cpu"}
     for name in ("JAX_COORDINATOR_ADDRESS", "JAX_NUM_PROCESSES", "JAX_PROCESS_ID"):
         env.pop(name, None)
     common = [sys.executable, str(ROOT / "train.py"), *TINY, "--total-steps", "20", "--ckpt-dir", str(ckpt),
-              "--save-replay", "--devices", "2", "--parallel", "data", "--distributed",
-              "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2"]
-    procs = [subprocess.Popen(common + ["--process-id", str(i)], cwd=ROOT, env=env, stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE, text=True) for i in range(2)]
-    outs = []
-    try:
-        for p in procs:
-            outs.append(p.communicate(timeout=600))
-    finally:
-        for p in procs:
-            p.kill()
-    for p, (_, err) in zip(procs, outs):
-        assert p.returncode == 0, err[-3000:]
-    primary, other = outs[0][1], outs[1][1]
+              "--save-replay", "--devices", "2", "--parallel", "data", "--distributed", "--num-processes", "2"]
+    (code0, primary), (code1, other) = _train_on_two_processes(common, env)
+    assert code0 == 0, primary[-3000:]
+    assert code1 == 0, other[-3000:]
     assert "devices: 2 cpu devices, data-parallel" in primary and "step 20" in primary
     assert "step 20" not in other and "replay buffer" not in other  # only process 0 prints and logs
     assert checkpoint.latest_step(ckpt) == 20 and (ckpt / "metrics.jsonl").is_file()
     assert checkpoint.saved_layout(ckpt, 20) == {"devices": 2, "parallel": "data", "replay_shards": 2}
 
-    # one process, one device: the state restored onto it, the two replay shards re-laid into one
-    resumed = subprocess.run([sys.executable, str(ROOT / "train.py"), "--resume", str(ckpt), "--total-steps", "30",
-                              "--devices", "1"], cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
-    assert resumed.returncode == 0, resumed.stderr[-3000:]
-    assert "resumed" in resumed.stderr and "re-laid from the saving run's 2 device shard(s) onto 1" in resumed.stderr
-    assert checkpoint.latest_step(ckpt) == 30
-
-    # the 2-process checkpoint's policy, loaded by a process with one device (evaluate.py's way)
-    code = (f"from bipedjax import load_policy; policy, _ = load_policy({str(ckpt)!r}, 20); "
-            "import numpy as np; print(policy.step, np.asarray(policy(np.zeros((1, 29), np.float32))).shape)")
-    one = {**env, "XLA_FLAGS": "--xla_backend_optimization_level=0 --xla_force_host_platform_device_count=1"}
-    loaded = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=one, capture_output=True, text=True,
-                            timeout=300)
-    assert loaded.returncode == 0, loaded.stderr[-3000:]
-    assert loaded.stdout.split()[-3:] == ["20", "(1,", "6)"]
+    # each process wrote its own shards of one global checkpoint: one process reads it whole, the
+    # policy (evaluate.py's way) and the replay buffer's two rings, re-laid into one (a resume's way;
+    # the resume itself onto another device count is tests/test_devices.py's)
+    policy, config = load_policy(ckpt)
+    assert policy.step == 20 and np.asarray(policy(np.zeros((1, 29), np.float32))).shape == (1, 6)
+    _, _, replay = checkpoint.restore_state(ckpt, 20, replay_template=jax.tree.map(
+        lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), checkpoint.saved_abstract(ckpt, 20, "replay")))
+    assert int(np.asarray(replay["size"])) == 20 // 2  # each ring holds its process's envs' transitions
+    rows = relay_shards(ReplayState(data=replay["data"], insert_position=replay["insert_position"],
+                                    size=replay["size"]), config.train.num_envs, 2, 1)
+    assert int(rows.size) == 20

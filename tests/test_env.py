@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from brax.envs.base import Env as BraxEnv
 
-from bipedjax import BipedEnv, rewards, task
+from bipedjax import BipedEnv
+from bipedjax.envs import rewards, task
 from bipedjax.config import EnvConfig
 
 N = 4

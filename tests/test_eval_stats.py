@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from bipedjax import eval_stats, runlog
-from bipedjax.rollout import Rollout
+from bipedjax.evaluation import stats as eval_stats
+from bipedjax.runs import log as runlog
+from bipedjax.evaluation.rollout import Rollout
 
 DT = 0.025
 LEG = 0.2
@@ -80,7 +81,7 @@ def test_fall_causes_name_the_broken_condition():
     env_cfg = EnvConfig()
     r = _rollout(episodes=4)
     r.terminated[2, 19] = r.terminated[3, 4] = True
-    yaw = env_cfg.max_yaw + 0.1  # episode 1 ends turned past the yaw limit
+    yaw = env_cfg.max_tilt + 0.1  # episode 1 ends turned past the yaw limit
     r.qpos[1, 10, 3:7] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
     r.qpos[2, 20, 2] = env_cfg.fall_height / 2  # episode 2 ends with the torso down
     causes = eval_stats.fall_causes(r, env_cfg)  # episode 3 ends upright: no condition holds

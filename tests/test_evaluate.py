@@ -1,4 +1,5 @@
-"""evaluate.py end to end: a tiny train.py run, evaluated on MJX and on MuJoCo C; the error cases."""
+"""train.py and evaluate.py end to end: one tiny train.py run in a child process (the one every
+test here reads), loaded back, evaluated on MJX and on MuJoCo C, best and latest; the error cases."""
 
 import importlib.util
 import json
@@ -9,7 +10,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
+
+from bipedjax import load_policy
 
 pytestmark = pytest.mark.e2e  # a train.py run in a child process, evaluated by evaluate.py
 
@@ -17,7 +21,8 @@ ROOT = Path(__file__).resolve().parent.parent
 TRAIN_ARGS = ["--num-envs", "4", "--total-steps", "160", "--warmup-steps", "80", "--chunk-iterations", "20",
               "--env.episode-seconds", "0.5", "--batch-size", "16", "--replay-capacity", "1000",
               "--actor-hidden", "32", "32", "--critic-hidden", "32", "32", "--log-interval", "80",
-              "--checkpoint-interval", "0", "--eval-interval", "0", "--no-progress", "--no-tensorboard"]
+              "--checkpoint-interval", "80", "--eval-interval", "80", "--eval-episodes", "2", "--no-progress",
+              "--no-tensorboard", "--devices", "1", "--seed", "4", "--reward", "r1"]
 FIGURES = ("fig05_training_reward.png", "fig06_reward_q0.png", "fig07_joint_torques.png", "fig08_torque_energy.png",
            "fig09_translations.png", "fig13_orientation.png", "gait_contacts.png", "fig11_reward_by_gait.png")
 REQUIRED = ("episode_reward", "episodes", "falls", "forward_distance_mean", "forward_speed_mean",
@@ -41,11 +46,31 @@ def _can_render() -> bool:
 
 
 @pytest.fixture(scope="module")
-def run_dir(tmp_path_factory):
+def trained(tmp_path_factory):
     d = tmp_path_factory.mktemp("train") / "ckpt"
     proc = _run("train.py", *TRAIN_ARGS, "--ckpt-dir", d)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    return d
+    return d, proc
+
+
+@pytest.fixture(scope="module")
+def run_dir(trained):
+    return trained[0]
+
+
+def test_train_py_trains_checkpoints_and_its_policy_loads(trained):
+    run_dir, proc = trained
+    assert "bytes/transition" in proc.stderr and "first chunk" in proc.stderr
+    policy, config = load_policy(run_dir, step="latest")
+    assert (config.train.seed, config.reward.name, config.train.num_envs, policy.step) == (4, "r1", 4, 160)
+    action = np.asarray(policy(np.zeros((3, 29), np.float32)))
+    assert action.shape == (3, 6) and np.all(np.abs(action) <= 1)
+    assert (run_dir / "metrics.jsonl").is_file() and sorted(p.name for p in run_dir.iterdir() if p.name.isdigit()) == \
+        ["160", "80"]
+    evals = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines() if '"eval"' in line]
+    best = max(evals, key=lambda r: r["eval/score"])  # the first of equal scores
+    best_policy, _ = load_policy(run_dir)  # the best by default
+    assert (best_policy.which, best_policy.step) == ("best", best["step"])
 
 
 @pytest.fixture(scope="module")
@@ -89,7 +114,7 @@ def _check_report(rep, backend, episodes):
     assert set(rep["torque"]["legs"]) == {"right", "left"} and len(rep["torque"]["joints"]) == 6
     for leg in rep["torque"]["legs"].values():
         assert {"rms", "peak", "torque_energy", "mechanical_work"} <= set(leg)
-    assert rep["checkpoint_step"] == 160
+    assert rep["checkpoint_step"] in (80, 160)
     assert 0 <= rep["falls"] <= episodes
     # every fall is put down to a termination condition held at its last recorded state
     ended = [ep["fall_cause"] for ep in rep["per_episode"]]
@@ -101,6 +126,9 @@ def _check_report(rep, backend, episodes):
 def test_mjx_evaluation_writes_the_report_and_every_figure(run_dir, mjx_report):
     rep, stdout = mjx_report
     _check_report(rep, "mjx", EPISODES)
+    best, _ = load_policy(run_dir)  # evaluate.py takes the best by default and says so
+    assert (rep["checkpoint_which"], rep["checkpoint_step"]) == ("best", best.step)
+    assert "eval_curve.png" in rep["figures"] and "best in-training evaluation" in stdout
     assert rep["overrides"] == {} and rep["video"] is None
     for name in FIGURES:
         path = run_dir / "eval" / name
@@ -112,13 +140,14 @@ def test_mujoco_backend_with_overrides_noise_off_and_a_video(run_dir, evaluate_m
     out = tmp_path / "eval_c"
     code = evaluate_module.main([
         str(run_dir), "--backend", "mujoco", "--episodes", str(EPISODES), "--out", str(out), "--param-noise", "off",
-        "--override", "randomize.friction_std=0.3", "--override", "physics.friction=0.5",
+        "--step", "latest", "--override", "reward.scales.alive=2", "--override", "physics.friction=0.5",
         "--override", "gait.max_froude=0.2", "--video-seconds", "0.25"])
     stdout = capsys.readouterr().out
     assert code == 0
     rep = json.loads((out / "report.json").read_text())
     _check_report(rep, "mujoco", EPISODES)
-    assert rep["overrides"] == {"randomize.friction_std": 0.3, "physics.friction": 0.5, "gait.max_froude": 0.2}
+    assert rep["overrides"] == {"reward.scales.alive": 2.0, "physics.friction": 0.5, "gait.max_froude": 0.2}
+    assert (rep["checkpoint_which"], rep["checkpoint_step"]) == ("latest", 160)
     assert rep["gait_thresholds"]["max_froude"] == 0.2 and rep["param_noise"] is False
     for ep in rep["per_episode"]:  # noise off: the nominal robot, but with half its friction
         assert ep["params"] == {**{k: 1.0 for k in ep["params"]}, "friction": 0.5}
@@ -157,6 +186,7 @@ def test_missing_directory_is_one_line_without_traceback(tmp_path):
 def test_a_corrupt_checkpoint_is_one_line_without_traceback(run_dir, tmp_path):
     # a truncated array file: orbax fails on one array while its reads of the others go on
     corrupt = _copy_run(run_dir, tmp_path / "truncated")
+    shutil.rmtree(corrupt / "best")  # the latest is the one evaluate.py and a resume read
     files = sorted((f for f in (corrupt / "160" / "state").rglob("*") if f.is_file() and f.parent.name == "d"),
                    key=lambda f: f.stat().st_size)
     biggest = files[-1]
@@ -184,6 +214,7 @@ def _copy_run(run_dir, dest):
 
 
 def _edit_saved_config(run, edit):
+    shutil.rmtree(run / "best")  # the latest checkpoint is the one read
     path = run / "160" / "config" / "metadata"  # orbax JsonSave: the config as plain JSON
     cfg = json.loads(path.read_text())
     edit(cfg)
@@ -203,11 +234,13 @@ def test_error_cases(run_dir, evaluate_module, capsys, tmp_path):
     for f in (corrupt / "160" / "state").rglob("*"):
         if f.is_file() and f.parent.name == "d":
             f.write_bytes(b"garbage")
-    msg = _fails(ev, capsys, corrupt)
+    msg = _fails(ev, capsys, corrupt, "--step", "latest")
     assert str(corrupt) in msg and "corrupt" in msg
 
     assert "no step 7" in _fails(ev, capsys, run_dir, "--step", "7")
-    assert "has no best checkpoint" in _fails(ev, capsys, run_dir, "--step", "best")
+    no_best = _copy_run(run_dir, tmp_path / "no_best")
+    shutil.rmtree(no_best / "best")
+    assert "has no best checkpoint" in _fails(ev, capsys, no_best, "--step", "best")
     assert "use best, latest or a step number" in _fails(ev, capsys, run_dir, "--step", "newest")
 
     # a checkpoint whose saved network does not match its parameters
@@ -245,7 +278,7 @@ def test_per_seed_run_directories(run_dir, evaluate_module, tmp_path):
 
 
 def test_the_fall_line_says_when_a_fall_broke_several_conditions():
-    from bipedjax.eval_report import _causes_text
+    from bipedjax.evaluation.summary import _causes_text
 
     assert _causes_text({"roll": 0, "pitch": 5}, 5) == " (ended by: pitch 5)"
     assert _causes_text({"roll": 1, "pitch": 5}, 5) == " (ended by: roll 1, pitch 5; some broke more than one)"

@@ -1,7 +1,7 @@
 """The experiment runner end to end on a tiny spec: 2 arms x 2 seeds, a few dozen steps, 2 episodes
 per checkpoint on both engines and one perturbation. results.json has every seed, report.md has
-the intervals, a run killed after its first arm resumes without retraining it, a changed spec is
-refused, and the command line reports in one line."""
+the intervals, a run killed after its first arm resumes without retraining it, the store keys
+an arm by its whole config, an older store is refused, and the command line reports in one line."""
 
 import dataclasses
 import json
@@ -9,22 +9,26 @@ import json
 import numpy as np
 import pytest
 
-from bipedjax import experiment_report, trainer
-from bipedjax.experiment import (Arm, Experiment, ExperimentError, Perturbation, Protocol, StoredArm, arm_key,
-                                 arm_config, run, train_arm)
+from bipedjax.config import Config
+from bipedjax.config.io import to_dict
+from bipedjax.experiments import report as experiment_report
+from bipedjax.experiments.runner import run
+from bipedjax.experiments.spec import Arm, Experiment, ExperimentError, Perturbation, Protocol, arm_config
+from bipedjax.experiments.store import StoredArm, arm_key, train_arm
+from bipedjax.training import trainer
 
 TINY = {"env.episode_seconds": 0.25, "agent.actor_hidden": (32, 32), "agent.critic_hidden": (32, 32),
         "agent.batch_size": 16}
 TRAIN = {"num_envs": 2, "chunk_iterations": 5, "warmup_steps": 8, "replay_capacity": 64, "log_interval": 10,
-         "checkpoint_interval": 10, "eval_interval": 10, "eval_episodes": 2, "tensorboard": False}
+         "checkpoint_interval": 10, "eval_episodes": 2, "tensorboard": False}
 
 
 def _spec(**changes):
     spec = dict(
         name="tiny", description="a tiny experiment for the tests",
-        # the arms differ in the in-training evaluation's episode keys only, a setting outside the
-        # compiled program: one training program and one rollout program serve both (compile time)
-        arms=(Arm("a", dict(TINY)), Arm("b", {**TINY, "train.eval_seed": 7})),
+        # the arms differ in how often they evaluate only, a setting outside the compiled program:
+        # one training program and one rollout program serve both (compile time)
+        arms=(Arm("a", {**TINY, "train.eval_interval": 10}), Arm("b", {**TINY, "train.eval_interval": 15})),
         seeds=(0, 1), total_steps=30, pairs=(("b", "a"),), train=dict(TRAIN),
         protocol=Protocol(episodes=2, perturbations=(
             Perturbation("friction x0.5", "friction", 0.5, ("physics.friction=0.5",), baseline_size=1.0),)))
@@ -36,6 +40,17 @@ class Killed(Exception):
     pass
 
 
+@pytest.fixture(scope="module", autouse=True)
+def few_resamples():
+    """Reports of tiny experiments with 200 bootstrap resamples an interval, not 2,000 (what is
+    tested is the report's content; tests/test_seedstats.py checks the intervals themselves)."""
+    from bipedjax.experiments import seedstats
+
+    saved, seedstats.BOOTSTRAP_REPS = seedstats.BOOTSTRAP_REPS, 200
+    yield
+    seedstats.BOOTSTRAP_REPS = saved
+
+
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
     """The experiment killed as its second arm starts training, then the same command again."""
@@ -45,7 +60,7 @@ def tiny_run(tmp_path_factory):
     original = trainer.run
 
     def counting(config, **kw):
-        runs.append(config.train.eval_seed)
+        runs.append(config.train.eval_interval)
         if len(runs) == 2 and not getattr(counting, "resumed", False):
             raise Killed  # the machine went down as arm 2 started
         return original(config, **kw)
@@ -64,7 +79,7 @@ def tiny_run(tmp_path_factory):
 @pytest.mark.e2e
 def test_killed_after_the_first_arm_resumes_without_retraining_it(tiny_run):
     exp, root, results, runs = tiny_run
-    assert runs == [1000, 7, 7]  # arm a trained once; arm b killed as it started, then trained
+    assert runs == [10, 15, 15]  # arm a trained once; arm b killed as it started, then trained
     key = arm_key(arm_config(exp, exp.arms[0]))
     assert (root / "store" / key / "s0-2" / "seed_1").is_dir()
 
@@ -84,7 +99,8 @@ def test_results_hold_every_seed_and_its_evaluations(tiny_run):
                 assert 0.0 <= e["pitch_fall_share"] + e["yaw_fall_share"] <= 2 * (1.0 - e["up_rate"])
             assert s["evaluations"]["latest-mjx"]["step"] == 30
             assert s["perturbations"]["friction x0.5"]["episodes"] == 2
-            assert [e["step"] for e in s["eval"]] == [10, 20, 30] and s["train"]
+            steps = [10, 20, 30] if arm["overrides"]["train.eval_interval"] == 10 else [20, 30]
+            assert [e["step"] for e in s["eval"]] == steps and s["train"]
             assert all(rev["commit"] == saved["git"]["commit"] for rev in s["trained_by"])
             # every training episode of the log is in its reward statistics (what the paper's Fig. 5 reports)
             logged = [json.loads(line) for line in open(f"{s['run_dir']}/metrics.jsonl")]
@@ -101,7 +117,7 @@ def test_results_hold_every_seed_and_its_evaluations(tiny_run):
 def test_training_revisions_are_found_for_a_run_of_one_seed_and_of_several(tmp_path):
     """A run of several seeds keeps its revisions beside its seed directories; a run of one seed
     (the runner's odd seed) is its seed's directory and keeps them inside it."""
-    from bipedjax.experiment import REVISIONS, training_revisions
+    from bipedjax.experiments.store import REVISIONS, training_revisions
 
     line = lambda commit: json.dumps({"event": "start", "commit": commit, "dirty": False}) + "\n"  # noqa: E731
     several, one = tmp_path / "s0-2", tmp_path / "s4-1"
@@ -139,7 +155,7 @@ def test_report_has_intervals_pairs_and_figures(tiny_run, tmp_path):
 
 
 @pytest.mark.e2e
-def test_evaluations_are_read_back_and_a_changed_spec_is_refused(tiny_run):
+def test_evaluations_are_read_back_and_a_changed_arm_is_another_arm(tiny_run):
     exp, root, _, _ = tiny_run
     runs = []
     original = trainer.run
@@ -150,8 +166,9 @@ def test_evaluations_are_read_back_and_a_changed_spec_is_refused(tiny_run):
         trainer.run = original
     assert runs == []  # every arm finished: nothing trains
     assert again["arms"]["a"]["seeds"][0]["evaluations"] == tiny_run[2]["arms"]["a"]["seeds"][0]["evaluations"]
-    with pytest.raises(ExperimentError, match="differs from the one in"):
-        run(_spec(seeds=(0, 1, 2)), root, say=lambda msg: None)
+    # an arm whose config changed (here its budget) is another arm: not found trained
+    with pytest.raises(ExperimentError, match="seeds \\[0, 1\\] are not trained"):
+        run(_spec(total_steps=20), root, say=lambda msg: None, train=False)
     with pytest.raises(ExperimentError, match="unknown config key"):
         run(_spec(name="bad", arms=(Arm("x", {"agent.nope": 1}),), pairs=()), root, say=lambda msg: None)
 
@@ -162,28 +179,31 @@ def test_the_protocol_tests_every_arm_on_the_same_physics(tiny_run):
     key = arm_key(arm_config(exp, exp.arms[0]))
     # an override that is the arm's own training noise changes nothing: the same evaluations, read back
     same = run(_spec(name="tiny-same", arms=exp.arms[:1], pairs=(),
-                     protocol=dataclasses.replace(exp.protocol, overrides=("randomize.enabled=true",))),
+                     protocol=dataclasses.replace(exp.protocol, overrides=(f"randomize.stds={OWN_NOISE}",))),
                root, say=lambda msg: None)
     assert same["arms"]["a"]["seeds"][0]["evaluations"] == results["arms"]["a"]["seeds"][0]["evaluations"]
     before = sorted(p.name for p in (root / "store" / key / "evals" / "seed0").iterdir())
     # one that changes it is applied to every evaluation, perturbations included, under its own names
     off = run(_spec(name="tiny-off", arms=exp.arms[:1], pairs=(),
-                    protocol=dataclasses.replace(exp.protocol, overrides=("randomize.enabled=false",))),
+                    protocol=dataclasses.replace(exp.protocol, overrides=("randomize.stds={}",))),
               root, say=lambda msg: None)
     after = sorted(p.name for p in (root / "store" / key / "evals" / "seed0").iterdir())
     assert len(after) == 2 * len(before) and set(before) < set(after)
     for name in set(after) - set(before):
         report = json.loads((root / "store" / key / "evals" / "seed0" / name / "report.json").read_text())
-        assert report["param_noise"] is False and report["overrides"]["randomize.enabled"] is False
+        assert report["param_noise"] is False and report["overrides"]["randomize.stds"] == {}
     assert set(off["arms"]["a"]["seeds"][0]["perturbations"]) == {"friction x0.5"}
     with pytest.raises(ExperimentError, match="bad evaluation override"):
         _spec(protocol=Protocol(episodes=2, overrides=("randomize.nope=1",))).validate()
 
 
+OWN_NOISE = json.dumps(Config().randomize.stds)
+
+
 @pytest.mark.e2e
 def test_an_evaluation_of_another_checkpoint_of_the_same_step_is_redone(tiny_run):
-    from bipedjax.checkpoint import commit_stamp
-    from bipedjax.experiment import _eval_name
+    from bipedjax.runs.checkpoint import commit_stamp
+    from bipedjax.experiments.runner import _eval_name
 
     exp, root, results, _ = tiny_run
     key = arm_key(arm_config(exp, exp.arms[0]))
@@ -236,7 +256,7 @@ def test_command_line_lists_and_refuses_in_one_line(capsys):
 
 
 def test_the_built_in_experiments_are_valid():
-    from bipedjax.experiments import EXPERIMENTS
+    from bipedjax.experiments.builtin import EXPERIMENTS
 
     for exp in EXPERIMENTS.values():
         exp.validate()
@@ -246,88 +266,42 @@ def test_the_built_in_experiments_are_valid():
 
 def test_a_whole_number_in_a_spec_is_the_same_arm_as_its_float():
     exp = _spec()
-    as_int, as_float = (Arm("x", {"reward.name": "r3", "reward.b1": b1}) for b1 in (2, 2.0))
-    assert arm_config(exp, as_int).reward.b1 == 2.0 and isinstance(arm_config(exp, as_int).reward.b1, float)
+    as_int, as_float = (Arm("x", {"reward.scales": {"alive": a}}) for a in (2, 2.0))
+    assert arm_config(exp, as_int).reward.scales == {"alive": 2.0}
+    assert isinstance(arm_config(exp, as_int).reward.scales["alive"], float)
     assert arm_key(arm_config(exp, as_int)) == arm_key(arm_config(exp, as_float))
-    three = Arm("x", {"reward.name": "r3", "reward.b1": 3})
-    assert arm_key(arm_config(exp, three)) != arm_key(arm_config(exp, as_float))
+    assert arm_key(arm_config(exp, Arm("x", {"reward.scales.alive": 3}))) != arm_key(arm_config(exp, as_float))
 
 
-def test_a_coefficient_the_reward_does_not_read_leaves_the_key():
+def test_the_store_key_is_the_whole_config_but_the_runs_own_fields():
     exp = _spec()
+    base = arm_config(exp, Arm("x"))
     key = lambda overrides: arm_key(arm_config(exp, Arm("x", overrides)))  # noqa: E731
-    assert key({"reward.name": "r1", "reward.b1": 7.0}) == key({"reward.name": "r1"})  # r1 reads no b
-    assert key({"reward.name": "r3", "reward.b1": 7.0}) != key({"reward.name": "r3"})
-    assert key({"reward.name": "r3", "reward.k5": 7.0}) == key({"reward.name": "r3"})  # nor r3 a k
-    assert key({"reward.name": "r3-untuned", "reward.b1": 7.0}) == key({"reward.name": "r3-untuned"})
-    # the learning-rate annealing, added after the store's first arms: off, or starting at or past
-    # the budget (30 steps here), it leaves the key; starting within it, it is in the key
-    off, past = {"train.lr_anneal_to": 1.0}, {"train.lr_anneal_to": 0.1, "train.lr_anneal_start": 30}
-    within = {"train.lr_anneal_to": 0.1, "train.lr_anneal_start": 10}
-    assert key(off) == key(past) == key({}) != key(within) != key({**within, "train.lr_anneal_to": 0.5})
-    # constant rates leave the schedule's start and length unread: an arm that pins them off keeps
-    # its key whatever the default's start is
-    assert key({**within, "train.lr_anneal_to": 1.0}) == key(off)
-    # the speed cap of the capped speed term, added later: moved from its default, in the key
-    assert key({"reward.forward_speed_cap": 0.5}) != key({})
+    # where and how a run goes: not the arm
+    assert key({"train.seed": 5, "train.ckpt_dir": "/elsewhere", "train.log_interval": 7, "train.tensorboard": False,
+                "train.num_seeds": 2, "train.devices": 2, "train.parallel": "seeds"}) == arm_key(base)
+    # what it learns, to the last field: the arm (a bound or an anneal that would not act included)
+    for overrides in ({"agent.tau": 0.01}, {"reward.scales.yaw_sq": -1.0}, {"train.updates_per_step": 2},
+                      {"agent.critic_target_range": ()}, {"train.lr_anneal_to": 1.0}, {"randomize.stds.mass": 0.1}):
+        assert key(overrides) != arm_key(base), overrides
+    # a layout that changes what a seed computes is part of the arm
+    assert key({"train.devices": 2, "train.parallel": "data"}) != arm_key(base)
+    assert key({"train.devices": 2, "train.parallel": "pipeline"}) != key({"train.devices": 2, "train.parallel": "data"})
+    # the model named relative to the checkout: a checkout elsewhere has the same keys
+    assert to_dict(base)["env"]["model_path"] == "models/biped.xml"
 
 
-def test_r1_capped_keys_as_r1_with_its_speed_term_swapped_by_extra_scales():
-    """r1-capped's name came after its runs (stored as r1 with extra scales): both are one arm,
-    and r1-capped with more scales is r1 with all of them."""
-    exp = _spec()
-    key = lambda overrides: arm_key(arm_config(exp, Arm("x", overrides)))  # noqa: E731
-    swapped = {"forward_velocity": 0.0, "forward_velocity_capped": 1.0}
-    assert key({"reward.name": "r1-capped"}) == key({"reward.name": "r1", "reward.extra_scales": swapped})
-    assert key({"reward.name": "r1-capped", "reward.extra_scales": {"step_length": 5.0}}) == \
-        key({"reward.name": "r1", "reward.extra_scales": {**swapped, "step_length": 5.0}})
-    assert key({"reward.name": "r1-capped", "reward.r1_forward_velocity": 2.0}) == \
-        key({"reward.name": "r1", "reward.extra_scales": {**swapped, "forward_velocity_capped": 2.0}})
-    assert key({"reward.name": "r1-capped"}) != key({"reward.name": "r1"})
-    assert key({"reward.name": "r1-capped", "reward.forward_speed_cap": 0.5}) != key({"reward.name": "r1-capped"})
-    # r1-swing, the default after r1-capped, keys as r1-capped with the swing-phase term: the
-    # feet-air-time experiments' stored runs are the default's
-    swing = {"reward.name": "r1-capped", "reward.extra_scales": {"feet_air_time": 5.0}}
-    assert key({}) == key({"reward.name": "r1-swing"}) == key(swing) != key({"reward.name": "r1-capped"})
+def test_a_store_of_the_older_config_format_is_refused_in_one_line(tmp_path):
+    from bipedjax.config.io import FORMAT_1_COMMIT
 
-
-def test_r3_keys_as_its_capped_and_swing_runs_and_r3_uncapped_as_its_printed_runs():
-    """r3 with b1 on the capped speed and the swing term at 10 (the default since 2026-12-21) was
-    stored as r3 with both in extra_scales (r3-swing): one arm; without the swing term it is r3-n4's
-    arm (r3 with the swap in extra_scales, r3-capped*). r3 as printed, stored as plain r3 before
-    the fields, keys as r3-uncapped does; the fields leave the other rewards' keys."""
-    exp = _spec()
-    key = lambda overrides: arm_key(arm_config(exp, Arm("x", overrides)))  # noqa: E731
-    swapped = {"forward_velocity": 0.0, "forward_velocity_capped": 2.0}
-    before = {"reward.name": "r3", "reward.r3_speed_capped": False, "reward.r3_feet_air_time": 0.0}
-    swing_before = {**before, "reward.extra_scales": {**swapped, "feet_air_time": 10.0}}
-    assert key({"reward.name": "r3"}) == key(swing_before) == \
-        key({"reward.name": "r3", "reward.r3_feet_air_time": 0.0, "reward.extra_scales": {"feet_air_time": 10.0}})
-    capped_before = {**before, "reward.extra_scales": swapped}
-    assert key({"reward.name": "r3", "reward.r3_feet_air_time": 0.0}) == key(capped_before) != key({"reward.name": "r3"})
-    assert key(before) == key({"reward.name": "r3-uncapped"}) == \
-        key({"reward.name": "r3-uncapped", "reward.r3_feet_air_time": 3.0})  # r3 as printed ignores the fields
-    assert key({"reward.name": "r3", "reward.b1": 3.0}) != key({"reward.name": "r3"})  # b1 is read, capped
-    assert key({"reward.name": "r3", "reward.r3_feet_air_time": 5.0}) != key({"reward.name": "r3"})
-    for name in ("r1", "r2", "r1-swing"):
-        assert key({"reward.name": name, "reward.r3_speed_capped": False, "reward.r3_feet_air_time": 0.0}) == \
-            key({"reward.name": name})
-
-
-def test_a_saved_spec_differing_in_an_unread_coefficient_is_the_same_spec(tmp_path):
-    from bipedjax.experiment import check_spec
-
-    exp = _spec(arms=(Arm("a", {**TINY, "reward.name": "r1"}),), pairs=())
-    check_spec(exp, tmp_path)
-    saved = json.loads((tmp_path / "spec.json").read_text())
-    assert saved["configs"]["a"]["reward"]["b1"] == arm_config(exp, exp.arms[0]).reward.b1  # written in full
-    saved["configs"]["a"]["reward"]["b1"] += 7.0  # a spec saved when r3's default b1 was another
-    (tmp_path / "spec.json").write_text(json.dumps(saved))
-    check_spec(exp, tmp_path)  # r1 reads no b: its runs are the same
-    saved["configs"]["a"]["reward"]["r1_height"] += 7.0  # one r1 reads
-    (tmp_path / "spec.json").write_text(json.dumps(saved))
-    with pytest.raises(ExperimentError, match="resolved config"):
-        check_spec(exp, tmp_path)
+    old = tmp_path / "store" / "0123456789ab"
+    old.mkdir(parents=True)
+    saved = to_dict(Config())
+    del saved["format"]
+    (old / "config.json").write_text(json.dumps(saved))
+    with pytest.raises(ExperimentError, match=f"format 1 .*check out commit {FORMAT_1_COMMIT}.*migrate_store") as err:
+        run(_spec(), tmp_path, say=lambda msg: None, train=False)
+    assert "\n" not in str(err.value)
 
 
 def test_robustness_is_one_number_a_seed_over_the_perturbation_set():
@@ -346,61 +320,3 @@ def test_an_arm_trained_in_several_programs_reports_each_programs_wall_clock():
     assert experiment_report._program_figures(two) == ("10.0 min (seeds 0–1); 5.0 min (seed 2)",
                                                        "3,000 (seeds 0–1); 2,000 (seed 2)")
     assert experiment_report._program_figures(two[:2]) == ("10.0 min", "3,000")  # one program: no labels
-
-
-def test_a_spec_saved_before_the_annealing_existed_is_the_same_spec(tmp_path):
-    from bipedjax.experiment import check_spec
-
-    exp = _spec(arms=(Arm("a", dict(TINY)),), pairs=())
-    check_spec(exp, tmp_path)
-    saved = json.loads((tmp_path / "spec.json").read_text())
-    for name in ("lr_anneal_to", "lr_anneal_start", "lr_anneal_steps"):
-        del saved["configs"]["a"]["train"][name]  # read as constant learning rates (the legacy value)
-    (tmp_path / "spec.json").write_text(json.dumps(saved))
-    check_spec(exp, tmp_path)  # today's annealing starts past this budget: the same runs
-    saved["configs"]["a"]["train"].update(lr_anneal_to=0.1, lr_anneal_start=10)  # annealed within it
-    (tmp_path / "spec.json").write_text(json.dumps(saved))
-    with pytest.raises(ExperimentError, match="resolved config"):
-        check_spec(exp, tmp_path)
-
-
-def test_every_committed_arm_keeps_the_store_key_it_was_recorded_under():
-    """A field added to the config (`KEY_ADDED_OFF`, `KEY_UNREAD_COEFFICIENTS`, the schedule's
-    normalization) must leave the key of every config saved before it, so the committed reports'
-    runs stay where the store holds them."""
-    from pathlib import Path
-
-    from bipedjax.config_io import from_dict
-
-    results = sorted((Path(__file__).parent.parent / "benchmarks" / "results").glob("*/results.json"))
-    assert results
-    for path in results:
-        for name, arm in json.loads(path.read_text())["arms"].items():
-            assert arm_key(from_dict(arm["config"])) == Path(arm["store"]).name, f"{path.parent.name}: arm {name}"
-
-
-def test_every_committed_spec_keys_its_arms_as_its_report_recorded():
-    """A spec file under benchmarks/experiments/ is relative to the defaults: when a default
-    changes, the specs measured before it must pin the old value (as those of 2026-12-21 pin
-    reward r1, raw observations and no actor mirror loss), or a rerun trains other arms than its
-    report's. Keyed with the report's model path: the key holds it, and a checkout elsewhere has
-    another."""
-    from pathlib import Path
-
-    from bipedjax.config_io import replace_path
-    from bipedjax.experiment import experiment_from_dict
-
-    root = Path(__file__).parent.parent / "benchmarks"
-    checked = 0
-    for spec_path in sorted((root / "experiments").glob("*.json")):
-        spec = json.loads(spec_path.read_text())
-        results = root / "results" / spec["name"] / "results.json"
-        if not results.is_file():  # not collected yet
-            continue
-        exp, recorded = experiment_from_dict(spec), json.loads(results.read_text())["arms"]
-        for arm in exp.arms:
-            stored = recorded[arm.name]
-            config = replace_path(arm_config(exp, arm), "env.model_path", stored["config"]["env"]["model_path"])
-            assert arm_key(config) == Path(stored["store"]).name, f"{spec_path.name}: arm {arm.name}"
-            checked += 1
-    assert checked >= 30

@@ -24,7 +24,7 @@ def balance_actions(qpos, qvel, q_target, rng, noise):
 @pytest.fixture(scope="module")
 def nominal_env():
     # The nominal standing pose (no initial joint noise): both feet flat, a well-posed start to compare.
-    env = BipedEnv(Config(env=EnvConfig(init_joint_noise=0.0), randomize=RandomizeConfig(enabled=False)), auto_reset=False)
+    env = BipedEnv(Config(env=EnvConfig(init_joint_noise=0.0), randomize=RandomizeConfig(stds={})), auto_reset=False)
     return env, jax.jit(env.step)
 
 

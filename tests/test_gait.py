@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from bipedjax import gait
+from bipedjax.evaluation import gait
 from bipedjax.config import ConfigError
-from bipedjax.gait import GaitConfig
+from bipedjax.evaluation.gait import GaitConfig
 
 DT = 0.025
 LEG = 0.2

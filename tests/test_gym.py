@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from bipedjax import robot, task
-from bipedjax.gym import ENV_ID, BipedGymEnv
-from bipedjax.randomize import model_fields
+from bipedjax.envs import robot, task
+from bipedjax.envs.gym import ENV_ID, BipedGymEnv
+from bipedjax.envs.randomize import model_fields
 
 OBS_TOL_MOST = 1e-4
 OBS_TOL_ANY = 0.3

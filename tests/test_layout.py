@@ -1,5 +1,7 @@
-"""The package's layering: every import of a bipedjax module points down the list (no cycles,
-none hidden in a function), and `import bipedjax` stays light."""
+"""The package's layering: areas a reader sees from the tree, each importing only the areas before
+it (within an area, modules import only those before them in its order), no cycles, none hidden
+in a function; the schema imports no implementation; no module much over 400 lines; and
+`import bipedjax` stays light."""
 
 import ast
 import subprocess
@@ -9,67 +11,71 @@ from pathlib import Path
 import pytest
 
 PACKAGE = Path(__file__).resolve().parent.parent / "bipedjax"
-LAYERS = ("robot", "rewards", "checks", "networks", "noise", "replay", "learner", "ddpg", "td3", "td3c51", "learners",
-          "devices", "config", "config_io", "presets", "randomize", "task", "env", "gym", "program", "pipeline", "rollout", "eval_stats", "gait",
-          "eval_training", "runlog", "checkpoint", "td_errors", "trainer", "plots", "video", "eval_report", "seedstats", "experiment",
-          "experiments", "experiment_report")
-"""The modules in the README's Layout order: each may import only the ones before it."""
-REGISTRY = "learners"
-"""The learner registry: the only module that imports a learner's module."""
+AREAS = {
+    "config": ("checks", "env", "reward", "agent", "train", "run", "io", "presets"),
+    "envs": ("robot", "rewards", "randomize", "task", "env", "gym"),
+    "agents": ("networks", "noise", "replay", "normalizer", "optimizers", "losses", "learner", "biped"),
+    "runs": ("log", "restore_errors", "checkpoint"),
+    "evaluation": ("rollout", "stats", "gait", "score", "plots", "video", "summary", "report"),
+    "training": ("devices", "program", "pipeline", "resume", "trainer"),
+    "experiments": ("seedstats", "spec", "store", "runner", "figures", "report", "builtin"),
+}
+"""The areas in the README's Layout order, each with its modules in order."""
+ORDER = [(area, module) for area, modules in AREAS.items() for module in modules]
+MAX_LINES = 420
 
 
 def _imports(path: Path):
-    """Every bipedjax module a file imports, at any depth of its code."""
+    """Every (area, module) of bipedjax a file imports, at any depth of its code."""
     found = set()
     for node in ast.walk(ast.parse(path.read_text())):
+        names = []
         if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("bipedjax"):
             parts = node.module.split(".")
-            # `from bipedjax import X`: X is a module, or one of the package's own names (GL_IMPORT_ERROR)
-            found.update([parts[1]] if len(parts) > 1 else
-                         [a.name for a in node.names if (PACKAGE / f"{a.name}.py").exists()])
+            if len(parts) == 3:
+                names.append(tuple(parts[1:]))
+            elif len(parts) == 2:  # `from bipedjax.area import module` or a name of the area's __init__
+                names += [(parts[1], a.name) for a in node.names if (PACKAGE / parts[1] / f"{a.name}.py").exists()]
+                names += [(parts[1], "__init__")] if not names else []
         elif isinstance(node, ast.Import):
-            found.update(a.name.split(".")[1] for a in node.names if a.name.startswith("bipedjax."))
+            names += [tuple(a.name.split(".")[1:3]) for a in node.names if a.name.count(".") >= 2
+                      and a.name.startswith("bipedjax.")]
+        found.update(n for n in names if len(n) == 2)
     return found
 
 
-def test_every_module_has_a_layer_and_imports_only_layers_above_it():
-    modules = {p.stem for p in PACKAGE.glob("*.py")} - {"__init__"}
-    assert modules == set(LAYERS)
-    for name in LAYERS:
-        for imported in _imports(PACKAGE / f"{name}.py"):
-            assert LAYERS.index(imported) < LAYERS.index(name), f"bipedjax.{name} imports bipedjax.{imported}"
+def test_every_module_is_in_an_area_and_imports_only_what_comes_before_it():
+    on_disk = {(p.parent.name, p.stem) for p in PACKAGE.glob("*/*.py") if p.stem != "__init__"}
+    assert on_disk == set(ORDER)
+    assert {p.name for p in PACKAGE.glob("*.py")} == {"__init__.py"}  # nothing flat beside the areas
+    areas = list(AREAS)
+    for area, module in ORDER:
+        for imported_area, imported in _imports(PACKAGE / area / f"{module}.py"):
+            where = f"bipedjax.{area}.{module} imports bipedjax.{imported_area}.{imported}"
+            if imported == "__init__":  # an area's re-exports: the area must come before (or be this one's)
+                assert areas.index(imported_area) < areas.index(area) or (imported_area == area == "config"), where
+                continue
+            assert ORDER.index((imported_area, imported)) < ORDER.index((area, module)), where
 
 
-def _learner_modules():
-    """The modules that define a registered learner (a class with a `name` and `learn`)."""
-    found = set()
-    for name in LAYERS:
-        tree = ast.parse((PACKAGE / f"{name}.py").read_text())
-        for node in tree.body:
-            if isinstance(node, ast.ClassDef):
-                attrs = {t.id for n in node.body if isinstance(n, ast.Assign) for t in n.targets if isinstance(t, ast.Name)}
-                methods = {n.name for n in node.body if isinstance(n, ast.FunctionDef)}
-                if "name" in attrs and ("learn" in methods or "critic_loss" in methods or "_target" in methods):
-                    found.add(name)
-    return found
+def test_the_schema_imports_no_implementation():
+    for module in AREAS["config"]:
+        tree = ast.parse((PACKAGE / "config" / f"{module}.py").read_text())
+        for node in ast.walk(tree):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                     [node.module] if isinstance(node, ast.ImportFrom) and node.module else [])
+            for name in names:
+                top = name.split(".")[0]
+                assert top not in ("jax", "jaxlib", "flax", "optax", "orbax", "mujoco", "numpy", "brax"), \
+                    f"bipedjax.config.{module} imports {name}"
+                assert not name.startswith("bipedjax.") or name.startswith("bipedjax.config"), \
+                    f"bipedjax.config.{module} imports {name}"
 
 
-def test_only_the_registry_imports_a_learner_module():
-    learners = _learner_modules()
-    assert {"ddpg", "td3", "td3c51"} <= learners
-    for name in LAYERS:
-        # a learner may build on another (TD3 on DDPG); nothing outside the learner layer may
-        imported = _imports(PACKAGE / f"{name}.py") & learners
-        if name in learners or name == REGISTRY:
-            continue
-        assert not imported, f"bipedjax.{name} imports the learner module(s) {sorted(imported)}: use bipedjax.learners"
-
-
-def test_a_learner_name_appears_in_its_file_and_the_registry_only():
-    for path in sorted(PACKAGE.glob("*.py")):
-        text = path.read_text()
-        if path.stem not in ("td3c51", REGISTRY):
-            assert "td3c51" not in text and "TD3C51" not in text, f"{path.name} names the td3c51 learner"
+def test_no_module_is_much_over_400_lines():
+    long = {str(p.relative_to(PACKAGE)): n for p in PACKAGE.rglob("*.py")
+            if (n := len(p.read_text().splitlines())) > MAX_LINES}
+    assert not long, long
 
 
 @pytest.mark.e2e

@@ -1,6 +1,5 @@
 """The MJCF model: structure as the MathWorks robot, and stable under random torques (MuJoCo C)."""
 
-import dataclasses
 
 import mujoco
 import numpy as np
@@ -8,7 +7,7 @@ import pytest
 
 from bipedjax import BipedEnv
 from bipedjax.config import Config, EnvConfig
-from bipedjax.robot import JOINT_NAMES, load_model
+from bipedjax.envs.robot import JOINT_NAMES, load_model
 
 
 @pytest.fixture(scope="module")
@@ -70,52 +69,3 @@ def test_random_torque_episodes_stay_finite_and_bounded(model):
             assert np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))
             max_speed = max(max_speed, np.abs(data.qvel).max())
     assert max_speed < cfg.max_qvel
-
-
-def test_corner_sphere_feet_stand_like_the_box_feet_and_train_on_the_env():
-    """env.foot_contacts=spheres: 4 sphere pairs per sole with the box pairs' friction and
-    softness, the same masses; the robot settles on them at the box feet's height; the MJX env
-    steps with them under parameter noise; foot-size noise moves them with the box; an unknown kind is refused."""
-    import jax
-
-    from bipedjax.checks import ConfigError
-
-    box = load_model(Config().env)
-    cfg = Config(env=EnvConfig(foot_contacts="spheres"))
-    spheres = load_model(cfg.env)
-    assert spheres.npair == 8 and spheres.nq == box.nq
-    np.testing.assert_allclose(spheres.body_mass, box.body_mass)
-    np.testing.assert_array_equal(spheres.pair_solref, np.repeat(box.pair_solref, 4, axis=0))
-
-    heights = []
-    for m, feet in ((box, "box"), (spheres, "spheres")):
-        data = mujoco.MjData(m)
-        env = BipedEnv(Config(env=EnvConfig(init_joint_noise=0.0, foot_contacts=feet)))
-        data.qpos[:] = np.asarray(env.reset(jax.random.PRNGKey(0)).pipeline_state.qpos)
-        mujoco.mj_step(m, data, nstep=100)
-        heights.append(data.qpos[2])
-        assert data.ncon == 8
-    assert heights[1] == pytest.approx(heights[0], abs=1e-4)
-
-    env = BipedEnv(cfg.validate())
-    state = jax.jit(env.reset)(jax.random.PRNGKey(1))
-    step = jax.jit(env.step)
-    for _ in range(5):
-        state = step(state, np.zeros(6, np.float32))
-    assert np.isfinite(float(state.reward)) and np.all(np.isfinite(np.asarray(state.obs)))
-    # foot-size noise moves the spheres with the box: each sphere's bottom at the scaled sole's corner
-    from bipedjax.randomize import PhysicsParams, model_fields
-    from bipedjax.robot import nominal_from_model
-
-    nominal = nominal_from_model(spheres)
-    assert nominal.sole_geoms.size == 8 and nominal_from_model(box).sole_geoms.size == 0
-    ones = {f.name: np.float32(1.0) for f in dataclasses.fields(PhysicsParams)}
-    fields = model_fields(nominal, PhysicsParams(**{**ones, "foot_size": np.float32(1.2)}))
-    foot, r = nominal.foot_geoms[0], spheres.geom_size[nominal.sole_geoms[0], 0]
-    half, centre = np.asarray(fields["geom_size"])[foot], np.asarray(fields["geom_pos"])[foot]
-    for g in nominal.sole_geoms[:4]:
-        pos = np.asarray(fields["geom_pos"])[g]
-        np.testing.assert_allclose(np.abs(pos[:2]) + r, half[:2], rtol=1e-6)  # inset by r from the corner
-        assert pos[2] - r == pytest.approx(centre[2] - half[2], abs=1e-7)  # its bottom on the sole
-    with pytest.raises(ConfigError, match="env.foot_contacts: unknown 'points'"):
-        EnvConfig(foot_contacts="points").validate()

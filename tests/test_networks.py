@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from bipedjax.config import AgentConfig
-from bipedjax.networks import Actor, Critic, l2_penalty, make_networks
+from bipedjax.agents.networks import Actor, Critic, l2_penalty, make_networks
 
 OBS, ACT = 29, 6
 
@@ -25,7 +25,7 @@ def test_actor_shape_range_and_batching():
 
 
 def test_paper_structure_is_the_mathworks_one():
-    from bipedjax.presets import preset
+    from bipedjax.config.presets import preset
 
     actor, critic = make_networks(preset("paper").agent, ACT)
     a = _params(actor, jnp.zeros((1, OBS)))
@@ -38,7 +38,7 @@ def test_paper_structure_is_the_mathworks_one():
 
 
 def test_initialization_ranges():
-    cfg = AgentConfig(actor_hidden=(400, 300), critic_hidden=(400, 300), actor_final_init=3e-3, critic_final_init=5e-3)
+    cfg = AgentConfig(actor_hidden=(400, 300), critic_hidden=(400, 300), final_init=3e-3)
     actor, critic = make_networks(cfg, ACT)
     a = _params(actor, jnp.zeros((1, OBS)))
     c = _params(critic, jnp.zeros((1, OBS)), jnp.zeros((1, ACT)))
@@ -49,7 +49,7 @@ def test_initialization_ranges():
             assert np.max(np.abs(leaf)) <= limit
             assert np.max(np.abs(leaf)) > 0.8 * limit  # uniform over the whole range, not narrower
     assert np.max(np.abs(a["out"]["kernel"])) <= 3e-3 and np.max(np.abs(a["out"]["bias"])) <= 3e-3
-    assert np.max(np.abs(c["out"]["kernel"])) <= 5e-3
+    assert np.max(np.abs(c["out"]["kernel"])) <= 3e-3 and np.max(np.abs(c["out"]["kernel"])) > 2e-3
 
 
 def test_critic_adds_paths_and_is_scalar():

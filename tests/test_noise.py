@@ -1,11 +1,13 @@
-"""Exploration noise: OU mean reversion, stationary std, episode reset; Gaussian; none; sigma decay."""
+"""Exploration noise: OU mean reversion, stationary std, episode reset, correlation; none; the
+envs' spread of sigma."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from bipedjax.config import ExplorationConfig
-from bipedjax.noise import ActionNoise
+from bipedjax.agents.noise import ActionNoise
 
 TS = 0.025
 ONE_SIGMA = dict(env_sigma_range=())
@@ -14,7 +16,7 @@ ONE_SIGMA = dict(env_sigma_range=())
 
 def _roll(noise, x, steps, key):
     def body(x, k):
-        x, eps = noise.sample(x, k, noise.sigma(jnp.int32(0)))
+        x, eps = noise.sample(x, k)
         return x, eps
 
     return jax.lax.scan(body, x, jax.random.split(key, steps))
@@ -42,16 +44,12 @@ def test_ou_mean_reversion_rate():
     np.testing.assert_allclose(x, (1 - 2.0 * TS) ** 20, rtol=1e-5)
 
 
-def test_ou_is_correlated_gaussian_is_not():
+def test_ou_is_correlated_and_none_is_nothing():
     key = jax.random.PRNGKey(2)
     ou = ActionNoise(ExplorationConfig(noise="ou", **ONE_SIGMA), TS, 6)
     _, eps = _roll(ou, ou.init(256), 200, key)  # (200, 256, 6)
     lag1 = np.corrcoef(np.asarray(eps[100:-1]).ravel(), np.asarray(eps[101:]).ravel())[0, 1]
-    assert lag1 > 0.9  # 1 - theta Ts = 0.975
-    g = ActionNoise(ExplorationConfig(noise="gaussian", sigma=0.3, **ONE_SIGMA), TS, 6)
-    _, eps = _roll(g, g.init(256), 200, key)
-    assert abs(np.corrcoef(np.asarray(eps[:-1]).ravel(), np.asarray(eps[1:]).ravel())[0, 1]) < 0.02
-    np.testing.assert_allclose(np.std(eps), 0.3, rtol=0.02)
+    assert lag1 == pytest.approx(1 - TS, abs=0.01)  # 1 - theta Ts = 0.975
     n = ActionNoise(ExplorationConfig(noise="none"), TS, 6)
     _, eps = _roll(n, n.init(4), 3, key)
     assert not np.any(eps)
@@ -64,21 +62,13 @@ def test_reset_zeroes_only_new_episodes():
     np.testing.assert_array_equal(x[:, 0], [1.0, 0.0, 1.0])
 
 
-def test_sigma_decay_and_floor():
-    noise = ActionNoise(ExplorationConfig(sigma=0.2, sigma_decay=0.01, sigma_min=0.05), TS, 6)
-    np.testing.assert_allclose(noise.sigma(jnp.int32(0)), 0.2)
-    np.testing.assert_allclose(noise.sigma(jnp.int32(10)), 0.2 * 0.99**10, rtol=1e-5)
-    np.testing.assert_allclose(noise.sigma(jnp.int32(100000)), 0.05)
-
-
 def test_env_sigma_range_spreads_the_noise_over_the_envs():
-    cfg = ExplorationConfig(noise="gaussian", sigma=0.2, env_sigma_range=(0.0, 0.4))
-    noise = ActionNoise(cfg, 0.025, 6)
-    x = noise.init(5)
-    _, eps = noise.sample(x, jax.random.PRNGKey(0), noise.sigma(jnp.int32(0)))
-    np.testing.assert_allclose(np.asarray(noise.env_sigmas(jnp.float32(0.2), 5))[:, 0], [0.0, 0.1, 0.2, 0.3, 0.4],
-                               rtol=1e-6)
-    assert np.all(np.asarray(eps)[0] == 0.0) and np.std(np.asarray(eps)[4]) > np.std(np.asarray(eps)[1])
-    # a decayed sigma scales every env alike
-    np.testing.assert_allclose(np.asarray(noise.env_sigmas(jnp.float32(0.1), 5))[:, 0], [0.0, 0.05, 0.1, 0.15, 0.2],
-                               rtol=1e-6)
+    noise = ActionNoise(ExplorationConfig(sigma=0.2, env_sigma_range=(0.0, 0.4)), TS, 6)
+    np.testing.assert_allclose(np.asarray(noise.sigmas(5))[:, 0], [0.0, 0.1, 0.2, 0.3, 0.4], rtol=1e-6)
+    _, x = _roll(noise, noise.init(5), 400, jax.random.PRNGKey(0))  # (400, 5, 6) the OU states
+    x = np.asarray(x)
+    assert np.all(x[:, 0] == 0.0)
+    # each env's innovation x_{t+1} - (1 - theta Ts) x_t is its own sigma sqrt(Ts) N(0, 1)
+    innovation = x[1:] - (1 - TS) * x[:-1]
+    np.testing.assert_allclose(innovation.std(axis=(0, 2))[1:], np.array([0.1, 0.2, 0.3, 0.4]) * np.sqrt(TS), rtol=0.08)
+    assert np.asarray(ActionNoise(ExplorationConfig(**ONE_SIGMA), TS, 6).sigmas(5)).shape == ()  # one sigma

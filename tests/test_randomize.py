@@ -1,7 +1,5 @@
 """Parameter-space noise: drawn per env and per reset, and the physics really uses it."""
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -10,9 +8,9 @@ import pytest
 
 from bipedjax import BipedEnv
 from bipedjax.config import Config, ConfigError, EnvConfig, RandomizeConfig
-from bipedjax.randomize import KINDS, PhysicsParams, initial_torso_height, model_fields, sample_params
+from bipedjax.envs.randomize import KINDS, PhysicsParams, initial_torso_height, model_fields, sample_params
 
-ALL_ON = RandomizeConfig(**{kind: True for kind in KINDS})
+ALL_ON = RandomizeConfig(stds={kind: 0.1 for kind in KINDS})
 
 
 def draw(cfg, seed, n=64):
@@ -33,15 +31,20 @@ def test_switches_and_clipping():
     for name in ("thigh_length", "shank_length", "foot_size", "torso_size", "mass"):
         np.testing.assert_array_equal(getattr(contacts_only, name), 1.0)
     assert np.asarray(contacts_only.friction).std() > 0
-    no_friction = draw(dataclasses.replace(ALL_ON, friction=False), 1)
-    np.testing.assert_array_equal(no_friction.friction, 1.0)
-    assert np.asarray(no_friction.mass).std() > 0
-    off = draw(dataclasses.replace(ALL_ON, enabled=False), 1)
+    for no_friction in (draw(RandomizeConfig(stds={**ALL_ON.stds, "friction": 0.0}), 1),  # at 0 or absent: off
+                        draw(RandomizeConfig(stds={k: v for k, v in ALL_ON.stds.items() if k != "friction"}), 1)):
+        np.testing.assert_array_equal(no_friction.friction, 1.0)
+        assert np.asarray(no_friction.mass).std() > 0
+    # the other kinds draw the same factors whichever kinds are off (each kind its own key)
+    np.testing.assert_array_equal(draw(ALL_ON, 1).mass, no_friction.mass)
+    off = draw(RandomizeConfig(stds={}), 1)
     jax.tree.map(lambda v: np.testing.assert_array_equal(v, 1.0), off)
-    wide = draw(dataclasses.replace(ALL_ON, friction_std=10.0), 2)
+    wide = draw(RandomizeConfig(stds={"friction": 10.0}), 2)
     assert np.asarray(wide.friction).min() == pytest.approx(0.5) and np.asarray(wide.friction).max() == pytest.approx(1.5)
-    with pytest.raises(ConfigError, match="randomize.friction_std"):
-        Config(randomize=RandomizeConfig(friction_std=-0.1)).validate()
+    with pytest.raises(ConfigError, match=r"randomize.stds\['friction'\] must be >= 0"):
+        Config(randomize=RandomizeConfig(stds={"friction": -0.1})).validate()
+    with pytest.raises(ConfigError, match="unknown noise kind 'gravity'"):
+        Config(randomize=RandomizeConfig(stds={"gravity": 0.1})).validate()
 
 
 def test_parameters_change_at_every_reset(short_env):

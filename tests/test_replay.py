@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from bipedjax.replay import ReplayBuffer, Transition
+from bipedjax.agents.replay import ReplayBuffer, Transition
 
 
 def _example(obs=3, act=2):

@@ -9,11 +9,11 @@ import pytest
 
 from bipedjax import BipedEnv
 from bipedjax.config import AgentConfig, Config, EnvConfig
-from bipedjax.networks import make_networks
-from bipedjax.robot import leg_geometry
-from bipedjax.robot import ACTION_SIZE, sole_heights
-from bipedjax.rollout import MjxRollout, episode_physics
-from bipedjax.task import OBS_SIZE, Task
+from bipedjax.agents.networks import make_networks
+from bipedjax.envs.robot import leg_geometry
+from bipedjax.envs.robot import ACTION_SIZE, sole_heights
+from bipedjax.evaluation.rollout import MjxRollout, episode_physics
+from bipedjax.envs.task import OBS_SIZE, Task
 
 
 def test_sole_height_of_a_tilted_box():

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from bipedjax import seedstats
+from bipedjax.experiments import seedstats
 
 
 def test_iqm_of_known_numbers():

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from bipedjax.config import Config, EnvConfig, RandomizeConfig, RewardConfig
-from bipedjax.robot import leg_geometry
-from bipedjax.task import Task, leg_angles
+from bipedjax.envs.robot import leg_geometry
+from bipedjax.envs.task import Task, leg_angles
 
 N = 256
 
@@ -35,7 +35,7 @@ def test_leg_angles_invert_the_leg():
 
 
 def test_mathworks_reset_stances_stand_flat_with_mirrored_feet():
-    task = _task(reset_randomize=1.0, reset_velocity_prob=0.5)
+    task = _task(reset_randomize=1.0)
     ep = _draws(task)
     model = task.mj_model
     data = mujoco.MjData(model)
@@ -56,7 +56,7 @@ def test_mathworks_reset_stances_stand_flat_with_mirrored_feet():
     assert np.abs(leads).max() <= 0.05 + 1e-5 and np.abs(leads).max() > 0.045 and np.std(leads) > 0.02
     v = np.asarray(ep.qvel)
     moving = np.any(v != 0, axis=1)
-    assert 0.35 < moving.mean() < 0.65  # reset_velocity_prob 0.5
+    assert 0.35 < moving.mean() < 0.65  # MathWorks' probability 0.5 of a moving start
     assert np.abs(v[:, 0]).max() <= 0.05 and np.abs(v[:, 1]).max() <= 0.025 and np.all(v[:, 2:] == 0)
     np.testing.assert_allclose(ep.obs[:, 2:4], v[:, :2], atol=1e-7)  # the first observation sees the speed
     np.testing.assert_allclose(ep.z0, np.asarray(_draws(_task()).z0), rtol=1e-6)  # hips at the nominal height
@@ -74,7 +74,7 @@ def test_half_the_episodes_start_from_the_nominal_pose_at_rest():
 
 def test_randomized_stance_follows_the_sampled_leg_lengths():
     cfg = Config(env=EnvConfig(reset_randomize=1.0, init_joint_noise=0.0),
-                 randomize=RandomizeConfig(leg_length=True, foot_size=True, torso_size=True)).validate()
+                 randomize=RandomizeConfig(stds={"leg_length": 0.1, "foot_size": 0.1, "torso_size": 0.1})).validate()
     task = Task(cfg)
     ep = _draws(task, n=32)
     for i in range(32):
@@ -100,15 +100,15 @@ def _mirror_state(qpos, qvel):
     return qpos, qvel
 
 
-@pytest.mark.parametrize("reward", ["r1", "r2", "r3", "r1-swing"])
+@pytest.mark.parametrize("reward", ["r1", "r2", "r3-tuned", "default"])
 def test_mirror_maps_match_the_mirrored_physics(reward):
     """The mirrored transition (obs, action, and for r2 the reward's odd part) is what the
     mirrored physics does."""
     from bipedjax.config import RewardConfig
-    from bipedjax.gym import BipedGymEnv
-    from bipedjax.program import mirror_odd_scales, mirror_transition
-    from bipedjax.replay import Transition
-    from bipedjax.task import mirror_action, mirror_obs
+    from bipedjax.envs.gym import BipedGymEnv
+    from bipedjax.training.program import mirror_odd_scales, mirror_transition
+    from bipedjax.agents.replay import Transition
+    from bipedjax.envs.task import mirror_action, mirror_obs
 
     config = Config(env=EnvConfig(reset_randomize=1.0), reward=RewardConfig(name=reward)).validate()
     odd_scales = mirror_odd_scales(config)
@@ -142,8 +142,9 @@ def test_mirror_maps_match_the_mirrored_physics(reward):
     b.close()
 
 
-def test_touchdowns_are_seen_and_paid_by_their_step_length():
-    from bipedjax.gym import BipedGymEnv
+def test_touchdowns_are_seen_and_paid_their_air_time():
+    from bipedjax.envs import rewards
+    from bipedjax.envs.gym import BipedGymEnv
 
     config = Config(env=EnvConfig(episode_seconds=3.0)).validate()
     env = BipedGymEnv(config)
@@ -153,12 +154,9 @@ def test_touchdowns_are_seen_and_paid_by_their_step_length():
     for _ in range(config.env.episode_steps):
         before = env._feet
         _, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, 6).astype(np.float32))
-        foot_x, sole = env.task.foot_measures(env.data.geom_xpos, env.data.geom_xmat, env.model.geom_size)
+        sole = env.task.sole_heights(env.data.geom_xpos, env.data.geom_xmat, env.model.geom_size)
         air = np.asarray(before.air_time) + config.env.control_dt
-        landed = (sole < config.reward.touchdown_height) & (np.asarray(before.contact) == 0) & (
-            air >= config.reward.min_air_time)
-        expected = sum(foot_x[i] - foot_x[1 - i] for i in np.flatnonzero(landed))
-        assert info["reward/step_length"] == pytest.approx(expected, abs=1e-6)
+        landed = (sole < rewards.TOUCHDOWN_HEIGHT) & (np.asarray(before.contact) == 0) & (air >= rewards.MIN_AIR_TIME)
         assert info["reward/feet_air_time"] == pytest.approx(float(np.sum(landed * (air - 0.1))), abs=1e-6)
         touchdowns += int(landed.sum())
         if terminated or truncated:
@@ -178,7 +176,7 @@ def test_initial_joint_noise_perturbs_the_stance_within_its_bound():
 
 
 def test_the_capped_speed_term_reads_the_configured_cap():
-    from bipedjax.gym import BipedGymEnv
+    from bipedjax.envs.gym import BipedGymEnv
 
     cap = 0.02
     env = BipedGymEnv(Config(env=EnvConfig(episode_seconds=1.0), reward=RewardConfig(forward_speed_cap=cap)).validate())

@@ -1,34 +1,34 @@
-"""train.py: flat option names, one-line refusals of bad values, and an end-to-end subprocess run."""
+"""train.py's command line: flat option names, aliases, presets and one-line refusals of bad values
+(its end-to-end run is tests/test_evaluate.py's)."""
 
 import os
 import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 import train
-from bipedjax import load_policy
+from bipedjax.config.io import replace_paths
 
 ROOT = Path(__file__).resolve().parent.parent
-TINY = ["--num-envs", "2", "--chunk-iterations", "5", "--warmup-steps", "8", "--replay-capacity", "64",
-        "--actor-hidden", "32", "32", "--critic-hidden", "32", "32", "--batch-size", "16",
-        "--env.episode-seconds", "0.25", "--no-progress", "--no-tensorboard"]
 
 
 def test_flat_names_reach_the_config():
     cfg = train.parse_config(["--num-envs", "8", "--total-steps", "1000", "--ckpt-dir", "runs/x", "--seed", "3",
-                              "--reward", "r1", "--num-seeds", "2", "--noise", "gaussian",
+                              "--reward", "r1", "--num-seeds", "2", "--noise", "none",
                               "--sigma", "0.3", "--env-sigma-range",
                               "--actor-lr", "1e-4", "--updates-per-step", "4", "--save-replay",
-                              "--randomize.friction-std", "0.2", "--reward.k1", "2.0"])
+                              "--randomize.stds", "friction=0.2", "mass=0.05",
+                              "--reward-scales", "forward_velocity=2", "yaw_sq=-1"])
     t = cfg.train
     assert (t.num_envs, t.total_steps, t.ckpt_dir, t.seed, t.num_seeds, t.updates_per_step, t.save_replay) == (
         8, 1000, "runs/x", 3, 2, 4, True)
-    assert cfg.reward.name == "r1" and cfg.reward.k1 == 2.0
-    assert (cfg.exploration.noise, cfg.exploration.sigma, cfg.agent.actor_lr) == ("gaussian", 0.3, 1e-4)
-    assert cfg.randomize.friction_std == 0.2
+    assert cfg.reward.name == "r1" and cfg.reward.scales == {"forward_velocity": 2.0, "yaw_sq": -1.0}
+    assert cfg.reward.table()["forward_velocity"] == 2.0 and cfg.reward.table()["alive"] == 25.0
+    assert (cfg.exploration.noise, cfg.exploration.sigma, cfg.agent.actor_lr) == ("none", 0.3, 1e-4)
+    assert cfg.randomize.stds == {"friction": 0.2, "mass": 0.05}
+    assert train.parse_config(["--randomize.stds"]).randomize.stds == {}  # no values: no parameter noise
     assert train.parse_config(["--reward=r2"]).reward.name == "r2"
     dotted = train.parse_config(["--train.num-envs", "4", "--agent.tau=0.01", "--exploration.sigma", "0.2",
                                  "--exploration.env-sigma-range"])
@@ -39,24 +39,9 @@ def test_flat_names_reach_the_config():
 def test_a_sigma_the_mixed_exploration_would_ignore_is_refused():
     with pytest.raises(train.UsageError, match="changes nothing while exploration.env_sigma_range"):
         train.parse_config(["--sigma", "0.3"])
-    # with a range of its own, sigma is the reference its decay scales from; the paper's single sigma stays
+    # with a range of its own it is taken; the paper's single sigma stays
     assert train.parse_config(["--sigma", "0.3", "--env-sigma-range", "0.05", "0.5"]).exploration.sigma == 0.3
     assert train.parse_config(["--preset", "paper", "--sigma", "0.3"]).exploration.sigma == 0.3
-    # with a floor, sigma sets the floor's ratio to it, so it is taken
-    assert train.parse_config(["--sigma", "0.3", "--sigma-decay", "1e-6", "--sigma-min", "0.05"]).exploration.sigma == 0.3
-
-
-def test_a_config_saved_before_a_field_existed_keeps_the_behaviour_it_was_trained_with():
-    from bipedjax.config import Config
-    from bipedjax.config_io import from_dict, to_dict
-
-    saved = to_dict(Config())
-    del saved["exploration"]["env_sigma_range"], saved["agent"]["mirror_batches"]
-    del saved["agent"]["normalize_observations"]
-    old = from_dict(saved)  # one sigma in every env, plain minibatches, raw observations
-    assert old.exploration.env_sigma_range == () and not old.agent.mirror_batches
-    assert not old.agent.normalize_observations
-    assert Config().exploration.env_sigma_range and from_dict(to_dict(Config())) == Config()
 
 
 def test_help_documents_options(capsys):
@@ -75,7 +60,10 @@ def test_help_documents_options(capsys):
     (["--num-envs", "abc"], "--num-envs"),
     (["--reward", "r9"], "r9"),
     (["--actor-lr", "nan"], "actor_lr"),
-    (["--reward.k1", "inf"], "k1"),
+    (["--reward-scales", "alive=inf"], "alive"),
+    (["--reward-scales", "speed=1"], "speed"),
+    (["--reward-scales", "alive"], "NAME=VALUE"),
+    (["--randomize.stds", "gravity=0.1"], "gravity"),
     (["--noise", "pink"], "pink"),
     (["--bogus", "1"], "bogus"),
     (["--discount", "1.5"], "discount"),
@@ -104,27 +92,11 @@ def test_bad_value_in_a_real_process():
     assert proc.stderr.strip().splitlines()[-1].startswith("train.py: ") and "Traceback" not in proc.stderr
 
 
-@pytest.mark.e2e
-def test_smoke_train_then_load(tmp_path):
-    ckpt = tmp_path / "ckpt"
-    proc = _run(TINY + ["--total-steps", "20", "--ckpt-dir", str(ckpt), "--seed", "4", "--reward", "r1"], timeout=600)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    assert "bytes/transition" in proc.stderr
-    policy, config = load_policy(ckpt)
-    assert config.train.seed == 4 and config.reward.name == "r1" and config.train.num_envs == 2
-    assert policy.step == 20
-    action = np.asarray(policy(np.zeros((3, 29), np.float32)))
-    assert action.shape == (3, 6) and np.all(np.abs(action) <= 1)
-    assert (ckpt / "metrics.jsonl").is_file()
-
-
 def test_preset_paper_gives_the_papers_settings_and_flags_still_apply():
-    from bipedjax.config_io import get_path
-    from bipedjax.presets import PAPER
+    from bipedjax.config.presets import preset
 
     cfg = train.parse_config(["--preset", "paper"])
-    for path, value in PAPER.items():
-        assert get_path(cfg, path) == value, path
+    assert cfg == replace_paths(preset("paper"), train.CLI_DEFAULTS)
     assert (cfg.agent.algo, cfg.reward.name, cfg.agent.actor_hidden) == ("ddpg", "r3", (400, 300))
     tweaked = train.parse_config(["--preset=paper", "--num-envs", "8", "--reward", "r1"])
     assert (tweaked.train.num_envs, tweaked.reward.name, tweaked.agent.algo) == (8, "r1", "ddpg")

@@ -7,11 +7,11 @@ import jax
 import numpy as np
 import pytest
 
-from bipedjax import trainer
-from bipedjax.program import seed_keys
-from bipedjax.checkpoint import run_dirs
-from bipedjax.config_io import replace_path
-from bipedjax.rewards import TERM_NAMES
+from bipedjax.training import trainer
+from bipedjax.training.program import seed_keys
+from bipedjax.runs.checkpoint import run_dirs
+from bipedjax.config.io import replace_path
+from bipedjax.envs.rewards import TERM_NAMES
 from trainer_tiny import CHUNK, CHUNK_STEPS, NUM_ENVS, tiny_config
 
 pytestmark = pytest.mark.e2e  # the training loop end to end
@@ -163,50 +163,36 @@ def test_evaluation_inside_training_keeps_the_best_checkpoint(tmp_path):
     assert (latest.which, latest.step) == ("latest", 3 * CHUNK_STEPS)
     assert result.steps == 3 * CHUNK_STEPS
     # the evaluation's episodes are deterministic: the final actor scores the same again
-    from bipedjax.eval_training import Evaluator
+    from bipedjax.evaluation.score import Evaluator
 
     learner = result.fns.learner
     again = Evaluator(config, learner)(learner.policy_params(trainer.seed_slice(result.state.agent, 0)))
     assert again == {k: v for k, v in evals[-1].items() if k.startswith("eval/") and k != "eval/best"}
-    # evaluate.py takes the best by default, says so, and draws the time-to-walk curve
-    import evaluate
-
-    args = ["--episodes", "1", "--backend", "mujoco", "--no-video"]
-    assert evaluate.main([str(tmp_path), *args, "--out", str(tmp_path / "e")]) == 0
-    report = json.loads((tmp_path / "e" / "report.json").read_text())
-    assert (report["checkpoint_which"], report["checkpoint_step"]) == ("best", evals[best]["step"])
-    assert "eval_curve.png" in report["figures"]
-    assert evaluate.main([str(tmp_path), *args, "--step", "latest", "--out", str(tmp_path / "l")]) == 0
-    report = json.loads((tmp_path / "l" / "report.json").read_text())
-    assert (report["checkpoint_which"], report["checkpoint_step"]) == ("latest", 3 * CHUNK_STEPS)
 
 
 def test_mirrored_batches_with_r2_store_the_reward_odd_part(first_run, tmp_path):
     """r2's k2 v_y changes sign in the mirror image: the replay keeps that part of each reward
     (-k2 v_y of the step's end state), and a mirror-symmetric reward stores nothing extra."""
-    from bipedjax.program import make_train
-    from bipedjax.task import OBS_NAMES
+    from bipedjax.training.program import make_train
+    from bipedjax.envs.task import OBS_NAMES
 
     config, result = first_run
-    assert config.agent.mirror_batches and result.state.replay.data.reward_odd is None  # r1: symmetric
+    assert config.agent.mirror_batches and result.state.replay.data.reward_odd is None  # the default: symmetric
     config = replace_path(tiny_config(tmp_path, num_seeds=1), "reward.name", "r2")
     fns = make_train(config)
     state, _ = fns.chunk(fns.init(seed_keys(config)))
     data = jax.tree.map(lambda x: np.asarray(x[0]), state.replay.data)
     filled = int(state.replay.size[0])
     lateral_velocity = data.next_obs[:filled, OBS_NAMES.index("vy")]
-    np.testing.assert_allclose(data.reward_odd[:filled], -config.reward.k2 * lateral_velocity, rtol=1e-4, atol=1e-6)
+    odd = config.reward.table()["lateral_velocity"] * lateral_velocity  # r2's -k2 v_y
+    np.testing.assert_allclose(data.reward_odd[:filled], odd, rtol=1e-4, atol=1e-6)
     assert np.abs(data.reward_odd[:filled]).max() > 0
 
 
-def test_the_training_program_learns_with_the_actor_mirror_loss(tmp_path):
-    """`agent.actor_mirror_loss` through the trainer's program: the task's mirror maps reach the
-    learner (`program.biped_learner`) and the loss is logged."""
-    from bipedjax.program import make_train
-
-    config = replace_path(tiny_config(tmp_path, num_seeds=1), "agent.actor_mirror_loss", 1.0)
-    fns = make_train(config)
-    state, _ = fns.chunk(fns.init(seed_keys(config)))
-    state, metrics = fns.chunk(state)  # past the warm-up: updates ran
-    mirror = np.asarray(metrics.update["losses/actor_mirror"])[np.asarray(metrics.learning)]
-    assert mirror.size and np.all(np.isfinite(mirror)) and mirror.max() > 0
+def test_the_training_program_learns_with_the_actor_mirror_loss(first_run):
+    """`agent.actor_mirror_loss` (on by default) through the trainer's program: the task's mirror
+    maps reach the learner (`program.training_learner`) and the loss is logged."""
+    config, result = first_run
+    assert config.agent.actor_mirror_loss > 0
+    mirror = [r["losses/actor_mirror"] for r in result.records[0] if r.get("losses/actor_mirror") is not None]
+    assert mirror and np.all(np.isfinite(mirror)) and max(mirror) > 0
