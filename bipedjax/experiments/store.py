@@ -31,7 +31,7 @@ from bipedjax.runs.checkpoint import latest_step, run_dirs
 
 REPO = Path(__file__).resolve().parents[2]
 
-SEED_EXACT_LAYOUTS = ("auto", "seeds")
+PER_SEED_LAYOUTS = ("auto", "seeds")
 """train.parallel values under which every seed computes its one-device program (seeds on the mesh:
 each device the seed vmap of its share): the runner lays an arm's seeds over its devices itself,
 and the layout is no part of the arm. Data-parallel and pipelined arms compute other runs."""
@@ -41,7 +41,7 @@ def key_data(config: Config) -> Dict[str, Any]:
     """What an arm's store key hashes: its whole config but `RUN_ONLY_FIELDS` (the layout stays where
     it changes what a seed computes)."""
     data = json_safe(to_dict(config))
-    keep_layout = config.train.parallel not in SEED_EXACT_LAYOUTS
+    keep_layout = config.train.parallel not in PER_SEED_LAYOUTS
     for name in RUN_ONLY_FIELDS:
         if not (keep_layout and name in ("devices", "parallel")):
             data["train"].pop(name)
@@ -65,7 +65,7 @@ def seed_layout(config: Config, count: int, devices: int) -> Dict[str, Any]:
     """The layout overrides of a run of `count` seeds when the runner has `devices` devices:
     the seeds on the mesh when they fill the devices evenly, else one device; an arm that sets
     its own layout (data-parallel, pipeline) keeps it."""
-    if config.train.parallel not in SEED_EXACT_LAYOUTS:
+    if config.train.parallel not in PER_SEED_LAYOUTS:
         return {}
     if devices > 1 and count % devices == 0:
         return {"train.devices": devices, "train.parallel": "seeds"}
@@ -158,7 +158,7 @@ def train_arm(exp: Experiment, arm: Arm, store: Path, say: Callable[[str], None]
         trainer.run(replace_paths(config, run))
     missing = [s for s in exp.seeds if s not in stored.seed_dirs]
     # only seeds laid on the mesh are cut to multiples of the devices; an arm's own layout takes them all
-    for first, count in blocks(missing, devices if config.train.parallel in SEED_EXACT_LAYOUTS else 1):
+    for first, count in blocks(missing, devices if config.train.parallel in PER_SEED_LAYOUTS else 1):
         layout = seed_layout(config, count, devices)
         on = f", {count // layout['train.devices']} per device" if layout.get("train.devices", 1) > 1 else ""
         say(f"[{exp.name}] arm {arm.name}: training seeds {first}..{first + count - 1} "
