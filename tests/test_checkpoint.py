@@ -94,6 +94,21 @@ def test_a_resume_may_anneal_the_rates_and_bound_the_target_from_its_step_on(run
     assert saved.train.lr_anneal_to == 0.01 and saved.agent.critic_target_range_from == CHUNK_STEPS
 
 
+def test_a_best_from_the_trajectory_a_resume_abandoned_is_replaced(runs, tmp_path):
+    """A run stopped after a new best but before its next checkpoint resumes from the older step and
+    may find a best again at that step, or at an earlier one: the new best replaces the old."""
+    from bipedjax.runs import checkpoint
+
+    _, _, half = runs
+    state, config = trainer.seed_slice(half.state, 0), tiny_config(tmp_path)
+    mgr = checkpoint.best_manager(tmp_path)
+    for step in (30, 30, 20):  # the abandoned trajectory's best, then the resumed run's two
+        checkpoint.save_best(mgr, step, state, config, {"best_step": step})
+    mgr.close()
+    assert checkpoint.best_step(tmp_path) == 20 and sorted(p.name for p in (tmp_path / "best").iterdir()) == ["20"]
+    assert load_policy(tmp_path / "best")[0].step == 20
+
+
 def test_config_mismatch_is_refused(runs):
     root, _, _ = runs
     config = replace_path(tiny_config(root / "half", chunks=2, resume=str(root / "half")), "agent.actor_lr", 5e-4)

@@ -134,6 +134,16 @@ def save(mgr: ocp.CheckpointManager, step: int, ts, config: Config, host: Dict[s
     mgr.wait_until_finished()
 
 
+def save_best(mgr: ocp.CheckpointManager, step: int, ts, config: Config, host: Dict[str, Any],
+              layout: Optional[Dict[str, Any]] = None) -> None:
+    """`save` into a best manager. A best at this step or later is from the trajectory a resume
+    abandoned (the run was stopped after that evaluation, before its next checkpoint): the new best
+    replaces it (orbax refuses a step it has, and max_to_keep=1 would keep the later one)."""
+    for stale in [s for s in mgr.all_steps() if s >= step]:
+        mgr.delete(stale)
+    save(mgr, step, ts, config, host, False, layout)
+
+
 # reading ----------------------------------------------------------------------------------
 def _steps(run_dir: Path) -> List[int]:
     return sorted(int(p.name) for p in run_dir.iterdir() if p.is_dir() and p.name.isdigit())

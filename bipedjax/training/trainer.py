@@ -183,7 +183,7 @@ def run(config: Config, *, verbose: bool = True) -> RunResult:
                     # process 0 evaluates; every process saves a new best (orbax's multi-host save)
                     m = evaluator(params) if primary else None
                     if devices.agree(primary and log.log_eval(step, m)):
-                        checkpoint.save(best_managers[k], step, seed_state, config, log.host_state(), False, layout)
+                        checkpoint.save_best(best_managers[k], step, seed_state, config, log.host_state(), layout)
                     if k == 0 and primary:
                         line = _eval_line(step, m, log, t.num_seeds)
                         (progress.write(line, file=sys.stderr) if progress is not None else say(line))
