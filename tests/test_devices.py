@@ -107,8 +107,9 @@ def _two_chunks(fns, config):
 
 @pytest.fixture(scope="module")
 def one_device(tmp_path_factory):
-    """The tiny run (2 seeds) on a mesh of one device: the trainer's memoized program."""
-    config = tiny_config(tmp_path_factory.mktemp("one"))
+    """The tiny run (one seed) on a mesh of one device: the trainer's memoized program, which the
+    data-parallel, resume and seeds-on-the-mesh tests reuse."""
+    config = tiny_config(tmp_path_factory.mktemp("one"), num_seeds=1)
     fns = trainer.get_train(config)
     return config, fns, _two_chunks(fns, config)
 
@@ -169,37 +170,35 @@ def test_resume_onto_another_device_count(tmp_path):
     """Save on 2 devices, resume on 1, and the reverse: the state is restored onto the new
     shardings and the replay rings re-laid (the tiny capacity is a whole number of
     iterations); the resumed run carries on."""
-    two = tmp_path / "two"
-    saved = trainer.run(_on(tiny_config(two, chunks=1, save_replay=True), 2, "data"), verbose=False)
+    two = tmp_path / "two"  # one seed: the run directory is the seed's (the programs of the tests above)
+    saved = trainer.run(_on(tiny_config(two, chunks=1, save_replay=True, num_seeds=1), 2, "data"), verbose=False)
     # resumed on 1 device without training further: the restored state is the saved one, re-laid
-    same = trainer.run(tiny_config(two, chunks=1, save_replay=True, resume=str(two)), verbose=False)
+    same = trainer.run(tiny_config(two, chunks=1, save_replay=True, num_seeds=1, resume=str(two)), verbose=False)
     assert same.fns.layout.size == 1 and same.steps == CHUNK_STEPS
     relaid = jax.vmap(lambda r: relay_shards(r, NUM_ENVS, 2, 1))(saved.state.replay)
     assert _leaves_equal(same.state.replace(replay=None), saved.state.replace(replay=None))
     assert _leaves_equal(same.state.replay, relaid)
-    on_one = trainer.run(tiny_config(two, chunks=2, save_replay=True, resume=str(two)), verbose=False)
+    on_one = trainer.run(tiny_config(two, chunks=2, save_replay=True, num_seeds=1, resume=str(two)), verbose=False)
     assert on_one.steps == 2 * CHUNK_STEPS and int(on_one.state.replay.size[0]) == 2 * CHUNK_STEPS
-    assert checkpoint.saved_layout(two / "seed_0", CHUNK_STEPS) == {"devices": 2, "parallel": "data",
-                                                                    "replay_shards": 2}
-    assert checkpoint.saved_layout(two / "seed_0", 2 * CHUNK_STEPS) == {"devices": 1, "parallel": "data",
-                                                                        "replay_shards": 1}
+    assert checkpoint.saved_layout(two, CHUNK_STEPS) == {"devices": 2, "parallel": "data", "replay_shards": 2}
+    assert checkpoint.saved_layout(two, 2 * CHUNK_STEPS) == {"devices": 1, "parallel": "data", "replay_shards": 1}
     # and back onto 2 devices, data-parallel, from the 1-device checkpoint
-    back = trainer.run(_on(tiny_config(two, chunks=2, save_replay=True, resume=str(two)), 2, "data"), verbose=False)
+    back = trainer.run(_on(tiny_config(two, chunks=2, save_replay=True, num_seeds=1, resume=str(two)), 2, "data"),
+                       verbose=False)
     assert back.fns.layout.size == 2
     assert _leaves_equal(jax.vmap(lambda r: relay_shards(r, NUM_ENVS, 2, 1))(back.state.replay), on_one.state.replay)
     assert _leaves_equal(back.state.agent, on_one.state.agent)
 
 
 @pytest.mark.e2e
-def test_seeds_on_the_mesh_give_each_seed_its_result_alone(tmp_path):
+def test_seeds_on_the_mesh_give_each_seed_its_result_alone(one_device, tmp_path):
     """2 seeds on 2 devices, one each: every leaf of each seed's state and metrics bit for bit
     that seed trained alone (no collective: each device runs the one-seed program)."""
     config = _on(tiny_config(tmp_path), 2)
     fns = program.make_train(config)
     assert fns.layout.mode == "seeds"
     state, metrics = _two_chunks(fns, config)
-    alone_config = replace_paths(tiny_config(tmp_path, num_seeds=1), {})
-    alone = program.make_train(alone_config)
+    alone_config, alone, _ = one_device
     for k in range(2):
         cfg_k = replace_paths(alone_config, {"train.seed": alone_config.train.seed + k})
         state_k, metrics_k = _two_chunks(alone, cfg_k)

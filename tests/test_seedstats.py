@@ -8,6 +8,13 @@ import pytest
 from bipedjax.experiments import seedstats
 
 
+@pytest.fixture
+def few_resamples(monkeypatch):
+    """200 bootstrap resamples an interval, not 2,000: for the tests whose assertions hold at any
+    count (the intervals' widths are tested at the product's count above)."""
+    monkeypatch.setattr(seedstats, "BOOTSTRAP_REPS", 200)
+
+
 def test_iqm_of_known_numbers():
     # eight seeds: the IQM drops the lowest two and the highest two (25% each side)
     a = seedstats.aggregate([1, 2, 3, 4, 5, 6, 7, 100])
@@ -31,7 +38,7 @@ def test_bootstrap_interval_holds_the_mean_and_shrinks_with_more_seeds():
     assert width(many) == pytest.approx(2 * 1.96 * np.std(many.values) / math.sqrt(64), rel=0.1)
 
 
-def test_probability_of_improvement():
+def test_probability_of_improvement(few_resamples):
     same = seedstats.improvement([0.8, 0.9, 1.0], [0.8, 0.9, 1.0])
     assert same.probability == 0.5 and same.ci == (0.5, 0.5)
     assert seedstats.improvement([2, 3, 4], [0, 1, 1.5]).probability == 1.0
@@ -56,7 +63,7 @@ def test_nonfinite_seeds_are_counted_not_used():
     assert empty.n == 0 and math.isnan(empty.mean)
 
 
-def test_intervals_are_the_same_at_every_call_and_leave_numpys_global_generator_alone():
+def test_intervals_are_the_same_at_every_call_and_leave_numpys_global_generator_alone(few_resamples):
     # rliable's bootstraps draw from numpy's global generator whatever random_state they get
     x, y = [0.92, 0.96, 0.70, 0.98, 0.52], [0.92, 1.00, 0.90, 0.98, 0.90]
     np.random.seed(123)
