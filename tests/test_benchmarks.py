@@ -113,6 +113,7 @@ def test_run_quick_measures_physics_and_compile(tmp_path):
     assert (tmp_path / "physics_scaling.png").stat().st_size > 10_000
 
 
+@pytest.mark.e2e  # traces the default training program: the slow tier
 def test_training_part_traces_the_default_program_and_reads_its_figures_off_raw_seconds():
     """The training part's program is the default's but for the batch, the chunk and the warm-up
     (traced, `jax.eval_shape`: compiled by a full run); each figure is a timed call's agent steps

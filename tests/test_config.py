@@ -69,7 +69,8 @@ CLAIMS = ("recipe", "c1-rewards", "c2-agents", "c3-noise", "c4-stats")
 def test_the_committed_claims_are_found_again_under_todays_specs(name):
     """The migration of the store (scripts/migrate_store.py) maps each arm a claim's committed
     results were trained on (format 1, results.json) onto the arm of today's built-in spec that
-    computes the same runs: `experiment.py NAME --no-train` on a migrated store finds them."""
+    computes the same runs: `experiment.py NAME --no-train` on a migrated store finds them. A claim
+    rerun on format 2 (recipe, since issue 44) stores the built-in arm's own config."""
     sys.path.insert(0, str(ROOT / "scripts"))
     from migrate_store import migrate_config, same_runs
 
@@ -81,7 +82,11 @@ def test_the_committed_claims_are_found_again_under_todays_specs(name):
     results = json.loads((ROOT / "experiments" / "claims" / name / "results.json").read_text())
     exp = EXPERIMENTS[name]
     for arm in exp.arms:
-        migrated, note = migrate_config(results["arms"][arm.name]["config"], to_dict(Config()), REWARDS, TERM_NAMES)
+        saved = results["arms"][arm.name]["config"]
+        if saved.get("format") == FORMAT:
+            assert same_runs(key_data(from_dict(saved)), key_data(arm_config(exp, arm))), (name, arm.name)
+            continue
+        migrated, note = migrate_config(saved, to_dict(Config()), REWARDS, TERM_NAMES)
         assert same_runs(key_data(from_dict(migrated)), key_data(arm_config(exp, arm))), (name, arm.name)
         assert note == "", note  # summed in the same order: the same floats
 

@@ -246,6 +246,7 @@ def test_every_learner_keeps_the_protocol(algo):
     assert not _equal(state, new)
 
 
+@pytest.mark.e2e  # a 2-device program: the slow tier
 @pytest.mark.parametrize("algo, obs_norm", [("td3", True), ("td3c51", False)], ids=["td3-obs-norm", "td3c51-raw"])
 def test_data_parallel_updates_match_one_device_on_the_same_global_batch(algo, obs_norm):
     """Built with grad_axis, a learner on 2 devices, each updating on its half of a minibatch,
