@@ -104,7 +104,7 @@ def test_tipped_torso_terminates(batch):
 @pytest.mark.parametrize("bad", [np.nan, 1e6])
 def test_blown_up_physics_is_reset_and_never_leaks(batch, bad):
     short_env, state = batch
-    action = jnp.full((N, 6), 0.2)
+    action = jnp.full((N, 6), 0.2, jnp.float32)  # not weakly typed: the compiled step of the tests above
     clean = short_env.step(state, action)
     qvel = state.pipeline_state.qvel.at[2, 0].set(bad)
     poisoned = state.replace(pipeline_state=state.pipeline_state.replace(qvel=qvel))

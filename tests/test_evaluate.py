@@ -269,12 +269,13 @@ def test_per_seed_run_directories(run_dir, evaluate_module, tmp_path):
     for k in range(2):
         _copy_run(run_dir, parent / f"seed_{k}")
     out = tmp_path / "seeds_eval"
-    assert evaluate_module.main([str(parent), "--backend", "mujoco", "--episodes", "1", "--no-video",
+    assert evaluate_module.main([str(parent), "--backend", "mujoco", "--episodes", "1", "--no-video", "--no-figures",
                                  "--out", str(out)]) == 0
     summary = json.loads((out / "report.json").read_text())
     assert set(summary["seeds"]) == {"seed_0", "seed_1"}
     for k in range(2):
-        assert json.loads((out / f"seed_{k}" / "report.json").read_text())["episodes"] == 1
+        report = json.loads((out / f"seed_{k}" / "report.json").read_text())
+        assert report["episodes"] == 1 and report["figures"] == [] and not list((out / f"seed_{k}").glob("*.png"))
 
 
 def test_the_fall_line_says_when_a_fall_broke_several_conditions():

@@ -25,13 +25,15 @@ def balance_actions(qpos, qvel, q_target, rng, noise):
 def nominal_env():
     # The nominal standing pose (no initial joint noise): both feet flat, a well-posed start to compare.
     env = BipedEnv(Config(env=EnvConfig(init_joint_noise=0.0), randomize=RandomizeConfig(stds={})), auto_reset=False)
-    return env, jax.jit(env.step)
+    # The reset compiled too: an eager reset's state mixes committed and uncommitted arrays, and
+    # the step would compile again for its own output.
+    return env, jax.jit(env.reset), jax.jit(env.step)
 
 
 @pytest.mark.parametrize("noise", [0.0, 0.2])
 def test_mjx_follows_mujoco_c(nominal_env, noise):
-    env, step = nominal_env
-    state = env.reset(jax.random.PRNGKey(0))
+    env, reset, step = nominal_env
+    state = reset(jax.random.PRNGKey(0))
     model = env.task.mj_model
     data = mujoco.MjData(model)
     data.qpos[:] = np.asarray(state.pipeline_state.qpos)

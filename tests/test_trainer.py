@@ -7,7 +7,7 @@ import jax
 import numpy as np
 import pytest
 
-from bipedjax.training import trainer
+from bipedjax.training import devices, trainer
 from bipedjax.training.program import seed_keys
 from bipedjax.runs.checkpoint import run_dirs
 from bipedjax.config.io import replace_path
@@ -162,11 +162,15 @@ def test_evaluation_inside_training_keeps_the_best_checkpoint(tmp_path):
     latest, _ = load_policy(tmp_path, step="latest")
     assert (latest.which, latest.step) == ("latest", 3 * CHUNK_STEPS)
     assert result.steps == 3 * CHUNK_STEPS
-    # the evaluation's episodes are deterministic: the final actor scores the same again
-    from bipedjax.evaluation.score import Evaluator
-
+    # the evaluation's episodes are deterministic: the final actor scores the same again, on the
+    # rollout the run compiled, which every run of the program shares (other host fields, here
+    # the budget and the directory, are the same program)
     learner = result.fns.learner
-    again = Evaluator(config, learner)(learner.policy_params(trainer.seed_slice(result.state.agent, 0)))
+    evaluator = trainer.get_evaluator(config, result.fns)
+    later = tiny_config(tmp_path.parent / "later", chunks=5, eval_interval=CHUNK_STEPS, eval_episodes=3, max_to_keep=1)
+    assert trainer.get_train(later) is result.fns and trainer.get_evaluator(later, result.fns).rollout is evaluator.rollout
+    params = devices.local_copy(learner.policy_params(trainer.seed_slice(result.state.agent, 0)))
+    again = evaluator(params)
     assert again == {k: v for k, v in evals[-1].items() if k.startswith("eval/") and k != "eval/best"}
 
 

@@ -31,6 +31,12 @@ from bipedjax.envs.robot import ACTION_SIZE
 from bipedjax.envs.task import OBS_SIZE, Feet, Task
 
 
+# One jitted physics step for every program of the process: jax keeps its trace (and its batched
+# forms), so the training chunk, the in-training evaluator and any other program that steps the
+# env reuse it instead of tracing MJX's step again (seconds each); XLA inlines the call.
+_physics_step = jax.jit(mjx.step)
+
+
 @struct.dataclass
 class State(brax_base.State):
     """brax's env State (`pipeline_state` is the MJX data) plus the time-limit flag."""
@@ -102,7 +108,7 @@ class BipedEnv(brax_base.Env):
         action = jnp.clip(action.astype(jnp.float32), -1.0, 1.0)
         before = state.pipeline_state
         model = apply_params(self.mjx_model, self.task.nominal, info["params"])
-        data = jax.lax.fori_loop(0, cfg.substeps, lambda _, d: mjx.step(model, d), before.replace(ctrl=action))
+        data = jax.lax.fori_loop(0, cfg.substeps, lambda _, d: _physics_step(model, d), before.replace(ctrl=action))
 
         sole_height = self.task.sole_heights(data.geom_xpos, data.geom_xmat, model.geom_size)
         obs, reward, terms, terminated, blown_up, feet = self.task.step(

@@ -25,7 +25,7 @@ checkpoint chosen on these episodes is judged on fresh ones.
 
 from __future__ import annotations
 
-from typing import Any, Dict
+from typing import Any, Dict, Optional
 
 import jax
 import numpy as np
@@ -67,14 +67,22 @@ def rollout_metrics(r: Rollout, gait_cfg: GaitConfig, episode_seconds: float) ->
     }
 
 
+def evaluation_rollout(config: Config, learner: Learner) -> MjxRollout:
+    """The MJX rollout an Evaluator of `config` runs: its env without auto-reset, the learner's
+    deterministic policy."""
+    return MjxRollout(BipedEnv(config, auto_reset=False), learner.policy)
+
+
 class Evaluator:
     """`evaluator(policy_params) -> eval/* metrics` for one seed's policy (`learner.policy_params`
     of its state: with observation normalization the actor and its statistics; see the module
     docstring)."""
 
-    def __init__(self, config: Config, learner: Learner):
+    def __init__(self, config: Config, learner: Learner, rollout: Optional[MjxRollout] = None):
+        """`rollout`: the compiled rollout of an earlier Evaluator of the same env and learner, to
+        reuse (`evaluation_rollout`); by default a new one, compiled at its first call."""
         t = config.train
-        self.rollout = MjxRollout(BipedEnv(config, auto_reset=False), learner.policy)
+        self.rollout = rollout or evaluation_rollout(config, learner)
         self.keys = jax.random.split(jax.random.PRNGKey(EVAL_SEED), t.eval_episodes)
         self.gait_cfg = GaitConfig()
         self.episode_seconds = config.env.episode_seconds

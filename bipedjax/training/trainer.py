@@ -28,7 +28,8 @@ from tqdm import tqdm
 
 from bipedjax.config import HOST_FIELDS, Config
 from bipedjax.config.io import to_dict
-from bipedjax.evaluation.score import Evaluator
+from bipedjax.evaluation.rollout import MjxRollout
+from bipedjax.evaluation.score import Evaluator, evaluation_rollout
 from bipedjax.runs import checkpoint
 from bipedjax.runs.checkpoint import run_dirs
 from bipedjax.runs.log import RunLog
@@ -37,23 +38,42 @@ from bipedjax.training.pipeline import make_pipeline
 from bipedjax.training.program import TrainFns, TrainState, make_train, replay_shards, seed_keys
 
 _PROGRAMS: "collections.OrderedDict[str, TrainFns]" = collections.OrderedDict()
+# The in-training evaluation's rollout of each kept program, compiled at its first evaluation.
+# jax.jit caches per function and a rollout is a new function, so without this every run of a
+# program (the experiment runner's arms and seeds in one process) would trace and compile it again.
+_EVAL_ROLLOUTS: Dict[str, MjxRollout] = {}
+
+
+def _program_key(config: Config) -> str:
+    data = to_dict(config)
+    for name in HOST_FIELDS:
+        data["train"].pop(name)
+    return json.dumps(data, sort_keys=True)
 
 
 def get_train(config: Config) -> TrainFns:
     """`make_train(config)` (`make_pipeline` for the pipeline layout), memoized over the fields
     that shape the program (all but `config.HOST_FIELDS`); the four most recent programs are kept
     (a resume onto another device count, and back, reuses them)."""
-    data = to_dict(config)
-    for name in HOST_FIELDS:
-        data["train"].pop(name)
-    key = json.dumps(data, sort_keys=True)
+    key = _program_key(config)
     if key not in _PROGRAMS:
         layout = devices.layout(config)
         _PROGRAMS[key] = (make_pipeline if layout.mode == "pipeline" else make_train)(config, layout=layout)
         while len(_PROGRAMS) > 4:
-            _PROGRAMS.popitem(last=False)
+            _EVAL_ROLLOUTS.pop(_PROGRAMS.popitem(last=False)[0], None)
     _PROGRAMS.move_to_end(key)
     return _PROGRAMS[key]
+
+
+def get_evaluator(config: Config, fns: TrainFns) -> Evaluator:
+    """The in-training Evaluator of `config`, whose program is `fns` (`get_train(config)`): its
+    compiled rollout is shared by every run of that program."""
+    key = _program_key(config)
+    if _PROGRAMS.get(key) is not fns:  # a program built outside get_train: its own rollout
+        return Evaluator(config, fns.learner)
+    if key not in _EVAL_ROLLOUTS:
+        _EVAL_ROLLOUTS[key] = evaluation_rollout(config, fns.learner)
+    return Evaluator(config, fns.learner, _EVAL_ROLLOUTS[key])
 
 
 def seed_slice(tree, k: int):
@@ -127,7 +147,7 @@ def run(config: Config, *, verbose: bool = True) -> RunResult:
             log.write({"kind": "start", "step": 0, "time": time.time(), "config": to_dict(config),
                        "replay_bytes": buf.nbytes, "bytes_per_transition": buf.bytes_per_transition})
     managers = [checkpoint.manager(d, t.max_to_keep) for d in dirs]
-    evaluator = Evaluator(config, fns.learner) if t.eval_interval else None
+    evaluator = get_evaluator(config, fns) if t.eval_interval else None
     best_managers = [checkpoint.best_manager(d) for d in dirs] if evaluator else []
 
     progress = None
