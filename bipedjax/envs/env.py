@@ -31,10 +31,11 @@ from bipedjax.envs.robot import ACTION_SIZE
 from bipedjax.envs.task import OBS_SIZE, Feet, Task
 
 
-# One jitted physics step for every program of the process: jax keeps its trace (and its batched
-# forms), so the training chunk, the in-training evaluator and any other program that steps the
-# env reuse it instead of tracing MJX's step again (seconds each); XLA inlines the call.
-_physics_step = jax.jit(mjx.step)
+# One jitted physics step for every program of the process: jax keeps its trace, so the training
+# chunk, the in-training evaluator and any other program that steps the env reuse it instead of
+# running MJX's Python again (seconds each). Inlined into the caller's trace: as a call of its own,
+# XLA compiles the default pipeline's physics to other roundings (123 of its 196 state leaves).
+_physics_step = jax.jit(mjx.step, inline=True)
 
 
 @struct.dataclass
