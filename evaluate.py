@@ -53,7 +53,8 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
                    help="mjx: batched on MJX (default); mujoco: MuJoCo's C engine via the Gymnasium env")
     p.add_argument("--out", type=Path, default=None, help="output directory (default: <ckpt>/eval/)")
     p.add_argument("--no-video", action="store_true", help="skip the MP4")
-    p.add_argument("--no-figures", action="store_true", help="skip the figures (report.json alone, as the experiment runner writes it)")
+    p.add_argument("--no-figures", action="store_true",
+                   help="skip the figures (report.json alone, as the experiment runner writes it)")
     p.add_argument("--video-seconds", type=float, default=10.0, help="length of the video in seconds (default 10)")
     p.add_argument("--video-fps", type=int, default=20, help="video frame rate (default 20)")
     p.add_argument("--plot-episode", type=int, default=None,

@@ -168,7 +168,8 @@ def test_evaluation_inside_training_keeps_the_best_checkpoint(tmp_path):
     learner = result.fns.learner
     evaluator = trainer.get_evaluator(config, result.fns)
     later = tiny_config(tmp_path.parent / "later", chunks=5, eval_interval=CHUNK_STEPS, eval_episodes=3, max_to_keep=1)
-    assert trainer.get_train(later) is result.fns and trainer.get_evaluator(later, result.fns).rollout is evaluator.rollout
+    assert trainer.get_train(later) is result.fns
+    assert trainer.get_evaluator(later, result.fns).rollout is evaluator.rollout
     params = devices.local_copy(learner.policy_params(trainer.seed_slice(result.state.agent, 0)))
     again = evaluator(params)
     assert again == {k: v for k, v in evals[-1].items() if k.startswith("eval/") and k != "eval/best"}
